@@ -1,0 +1,1 @@
+"""Sources (synthetic, Argoverse 1/2) → Scene → cache → agent-centric tensors."""

@@ -1,0 +1,1 @@
+"""The embedded default dataset: procedurally generated maps and interactive traffic."""

@@ -1,0 +1,1 @@
+"""The DL stage: a heterogeneous graph Transformer that predicts K modes of key positions."""

@@ -1,0 +1,80 @@
+"""The one output type every predictor returns, whatever it is (CV, lane-following, DL, hybrid)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from hybrid.data.scene import Scene
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """K future trajectories for N agents drawn from a list of scenes, in the world frame.
+
+    Row `n` belongs to agent `agent_index[n]` of scene `scene_index[n]`; the trajectories
+    cover the scene's future steps (`num_future`), one point per step.
+    """
+
+    trajectories: np.ndarray  # [N, K, F, 2] float32
+    probabilities: np.ndarray  # [N, K] float32, sums to 1 over K
+    scene_index: np.ndarray  # [N] int64
+    agent_index: np.ndarray  # [N] int64
+
+    def __post_init__(self) -> None:
+        n, k = self.trajectories.shape[:2]
+        if self.probabilities.shape != (n, k):
+            raise ValueError(f"probabilities shape {self.probabilities.shape} != {(n, k)}")
+        if self.scene_index.shape != (n,) or self.agent_index.shape != (n,):
+            raise ValueError("scene_index and agent_index must have one entry per trajectory row")
+
+    @property
+    def num_modes(self) -> int:
+        return int(self.trajectories.shape[1])
+
+
+class Predictor(Protocol):
+    """Anything that predicts K futures for the agents of a list of scenes."""
+
+    name: str
+
+    def predict(self, scenes: list[Scene]) -> Prediction: ...
+
+
+@dataclass(frozen=True)
+class KeyPositions:
+    """The DL stage's hand-off to the RL stage: K modes of key positions per agent, world frame.
+
+    `steps` are the 1-based future steps the key positions belong to (default 10, 20, 30).
+    `calibrated` equals `raw` where calibration changed nothing (or there is no map).
+    """
+
+    raw: np.ndarray  # [N, K, n_key, 2] float32
+    calibrated: np.ndarray  # [N, K, n_key, 2] float32
+    probabilities: np.ndarray  # [N, K] float32
+    scene_index: np.ndarray  # [N] int64
+    agent_index: np.ndarray  # [N] int64
+    steps: np.ndarray  # [n_key] int64
+
+    def save(self, path: str) -> None:
+        """Write atomically (temporary file, then rename), so no half-written file is ever read."""
+        import os
+
+        tmp = f"{path}.tmp.npz"
+        np.savez(tmp, **{name: getattr(self, name) for name in _KEY_POSITION_FIELDS})
+        os.replace(tmp, path)
+
+    @staticmethod
+    def load(path: str) -> KeyPositions:
+        with np.load(path) as data:
+            return KeyPositions(**{name: data[name] for name in _KEY_POSITION_FIELDS})
+
+
+_KEY_POSITION_FIELDS = ("raw", "calibrated", "probabilities", "scene_index", "agent_index", "steps")
+
+
+def prediction_targets(scene: Scene) -> np.ndarray:
+    """Indices of the agents every predictor must predict: those observed at the current step."""
+    return np.flatnonzero(scene.agents.valid[:, scene.current_step])

@@ -1,0 +1,1 @@
+"""MLflow runs and rerun recordings: the only code that knows about either."""
