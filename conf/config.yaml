@@ -1,0 +1,33 @@
+# The root of the config tree. Groups mirror the package: data/ ↔ hybrid/data, model/ and trainer/ ↔ hybrid/dl,
+# policy/ env/ reward/ rl/ ↔ hybrid/rl, eval/ ↔ hybrid/eval, tracking/ ↔ hybrid/tracking.
+defaults:
+  - base_config
+  - data: synthetic
+  - model: hetero_transformer
+  - trainer: cpu
+  - policy: transformer
+  - env: kinematic
+  - reward: paper
+  - rl: ppo
+  - eval: argoverse
+  - stage: baseline
+  - tracking: mlflow
+  - profile: default
+  - row: null
+  - ablation: null
+  - override hydra/job_logging: default
+  - _self_
+
+seed: 0
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}
+  callbacks:
+    mlflow_sweep:
+      _target_: hybrid.tracking.callbacks.MlflowSweepCallback

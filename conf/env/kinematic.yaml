@@ -1,0 +1,2 @@
+# Kinematic single-track (bicycle) model; the action is (steering increment, speed increment).
+kinematics: true

@@ -1,0 +1,2 @@
+# Vanilla PPO: an MLP over the flattened padded observation.
+name: mlp

@@ -1,0 +1,6 @@
+# Weights tilted toward the goal term (reward_weights sweep).
+w_goal: 0.8
+w_smooth: 0.1
+w_collision: 0.25
+alpha: 0.6
+smooth_form: penalty

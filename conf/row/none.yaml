@@ -1,0 +1,5 @@
+# @package _global_
+# Table 2 row: model.heterogeneity=none.
+row_name: none
+model:
+  heterogeneity: none

@@ -1,0 +1,2 @@
+name: baseline
+rows: [cv, lane_follow]

@@ -1,0 +1,2 @@
+name: dl
+rows: [dl]

@@ -1,0 +1,3 @@
+uri: null
+experiment: hybrid
+rerun_scenes: 8

@@ -1,0 +1,71 @@
+"""The root structured config: one dataclass per `conf/` group, validated before any work starts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from hybrid.data.config import DataConfig
+from hybrid.dl.config import ModelConfig, TrainerConfig
+from hybrid.eval.config import EvalConfig
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.validation import check_choice, check_range
+
+STAGES = ("baseline", "dl", "rl", "hybrid")
+ROWS = ("cv", "lane_follow", "dl", "dl_spline", "hybrid", "rl", "spline")
+
+
+@dataclass
+class StageConfig:
+    name: str = "baseline"
+    rows: list[str] = field(default_factory=lambda: ["cv", "lane_follow"])  # predictors evaluated, one run each
+
+    def __post_init__(self) -> None:
+        check_choice("stage.name", self.name, STAGES)
+        for row in self.rows:
+            check_choice("stage.rows[*]", row, ROWS)
+
+
+@dataclass
+class TrackingConfig:
+    uri: str | None = None  # None: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db in the working directory
+    experiment: str = "hybrid"  # one experiment per ablation or table
+    ablation: str | None = None  # tag of every run of a table's sweep
+    rerun_scenes: int = 8
+
+    def __post_init__(self) -> None:
+        check_range("tracking.rerun_scenes", self.rerun_scenes, 0, 1000)
+
+
+@dataclass
+class Config:
+    seed: int = 0
+    profile_name: str = "default"  # set by conf/profile/*
+    row_name: str | None = None  # set by conf/row/*: the table row this job produces
+    work_dir: str = ".cache/stages"  # stage outputs, keyed by the hash of the config they depend on
+    num_threads: int = 2
+    data: DataConfig = field(default_factory=DataConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    rl: RLConfig = field(default_factory=RLConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    stage: StageConfig = field(default_factory=StageConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+
+    def __post_init__(self) -> None:
+        check_range("seed", self.seed, 0, 2**31 - 1)
+        check_range("num_threads", self.num_threads, 1, 256)
+
+
+def register_configs() -> None:
+    ConfigStore.instance().store(name="base_config", node=Config)
+
+
+def to_config(cfg: DictConfig) -> Config:
+    """Resolve and validate: range and choice errors surface here, naming the key."""
+    return OmegaConf.to_object(cfg)  # type: ignore[return-value]

@@ -1,0 +1,165 @@
+"""MLflow conventions, in one place: URI, experiments, parent/child runs, what every run records.
+
+Runs are driven through `MlflowClient` with explicit run ids rather than mlflow's global active
+run, so that jobs sharing one process (Hydra's basic launcher) never leak state into each other.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import time
+import urllib.request
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import mlflow
+from mlflow.entities import Metric, Param, RunStatus, RunTag
+from mlflow.tracking import MlflowClient
+
+DEFAULT_URI = "sqlite:///mlflow.db"
+_MAX_BATCH = 900  # MLflow's log_batch accepts at most 1000 entries
+
+
+class TrackingUnavailable(RuntimeError):
+    """The tracking server cannot be reached: fail before any work starts."""
+
+
+def tracking_uri(configured: str | None = None) -> str:
+    """`$MLFLOW_TRACKING_URI` wins, then the config, then a sqlite file in the working directory."""
+    return os.environ.get("MLFLOW_TRACKING_URI") or configured or DEFAULT_URI
+
+
+def prepare_experiment(uri: str, experiment: str) -> str:
+    """Create the store and the experiment once, before parallel jobs race to do it."""
+    if uri.startswith(("http://", "https://")):
+        try:
+            with urllib.request.urlopen(f"{uri.rstrip('/')}/health", timeout=5):
+                pass
+        except OSError as error:
+            raise TrackingUnavailable(f"MLflow tracking server {uri} is unreachable: {error}") from error
+    client = MlflowClient(uri)
+    found = client.get_experiment_by_name(experiment)
+    if found is not None:
+        return found.experiment_id
+    try:
+        return client.create_experiment(experiment)
+    except mlflow.exceptions.MlflowException:  # another process created it first
+        return client.get_experiment_by_name(experiment).experiment_id
+
+
+def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    """Nested config → `{"a.b": "value"}`, as MLflow params."""
+    flat: dict[str, str] = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, f"{name}."))
+        else:
+            flat[name] = str(value)[:500]
+    return flat
+
+
+def git_state() -> dict[str, str]:
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(["git", *args], capture_output=True, text=True, timeout=10).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return ""
+
+    commit = git("rev-parse", "HEAD") or "unknown"
+    dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
+    return {"git_commit": commit, "git_dirty": str(dirty).lower()}
+
+
+def hardware() -> dict[str, str]:
+    import torch
+
+    info = {
+        "hw_platform": platform.platform(),
+        "hw_processor": platform.processor() or platform.machine(),
+        "hw_cpu_count": str(os.cpu_count()),
+        "hw_torch": torch.__version__,
+        "hw_torch_threads": str(torch.get_num_threads()),
+    }
+    if torch.cuda.is_available():
+        info["hw_gpu"] = torch.cuda.get_device_name(0)
+    return info
+
+
+def pip_freeze() -> str:
+    lines = sorted(f"{d.metadata['Name']}=={d.version}" for d in metadata.distributions() if d.metadata["Name"])
+    return "\n".join(lines) + "\n"
+
+
+class Run:
+    """One MLflow run addressed by id: metrics, params, tags and artifacts."""
+
+    def __init__(self, client: MlflowClient, run_id: str) -> None:
+        self.client = client
+        self.run_id = run_id
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
+        stamp = int(time.time() * 1000)
+        entries = [Metric(k, float(v), stamp, step) for k, v in metrics.items() if v is not None]
+        for start in range(0, len(entries), _MAX_BATCH):
+            self.client.log_batch(self.run_id, metrics=entries[start : start + _MAX_BATCH])
+
+    def log_params(self, params: Mapping[str, str]) -> None:
+        entries = [Param(k, str(v)) for k, v in params.items()]
+        for start in range(0, len(entries), _MAX_BATCH):
+            self.client.log_batch(self.run_id, params=entries[start : start + _MAX_BATCH])
+
+    def set_tags(self, tags: Mapping[str, str]) -> None:
+        self.client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
+
+    def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
+        self.client.log_artifact(self.run_id, str(path), artifact_path)
+
+    def log_text(self, text: str, artifact_file: str) -> None:
+        self.client.log_text(self.run_id, text, artifact_file)
+
+    def log_dict(self, data: dict, artifact_file: str) -> None:
+        self.log_text(json.dumps(data, indent=2, sort_keys=True, default=str), artifact_file)
+
+
+class Tracker:
+    """The runs of one job: a parent (the sweep's, or the job's own) and one child run per table row."""
+
+    def __init__(self, uri: str, experiment: str, parent_run_id: str | None, job_name: str) -> None:
+        self.uri = uri
+        self.client = MlflowClient(uri)
+        self.experiment_id = prepare_experiment(uri, experiment)
+        self.owns_parent = parent_run_id is None
+        if parent_run_id is None:
+            parent_run_id = self.client.create_run(self.experiment_id, run_name=job_name).info.run_id
+        self.parent = Run(self.client, parent_run_id)
+
+    @contextmanager
+    def row_run(
+        self, row: str, tags: Mapping[str, str], config: Mapping[str, Any], config_yaml: str
+    ) -> Iterator[Run]:
+        """A child run for one table row; it ends FINISHED, or FAILED if the body raises."""
+        all_tags = {"mlflow.parentRunId": self.parent.run_id, "row": row, **tags, **git_state()}
+        info = self.client.create_run(self.experiment_id, run_name=row, tags=all_tags).info
+        run = Run(self.client, info.run_id)
+        try:
+            run.log_params(flatten(config))
+            run.set_tags(hardware())
+            run.log_text(config_yaml, "config.yaml")
+            run.log_text(pip_freeze(), "pip_freeze.txt")
+            yield run
+        except BaseException:
+            self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FAILED))
+            raise
+        self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FINISHED))
+
+    def close(self, failed: bool = False) -> None:
+        if self.owns_parent:
+            status = RunStatus.FAILED if failed else RunStatus.FINISHED
+            self.client.set_terminated(self.parent.run_id, RunStatus.to_string(status))
