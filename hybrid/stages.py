@@ -179,7 +179,8 @@ class StageRunner:
         if cfg.tracking.ablation == "reward_weights":
             r = cfg.reward
             return f"w{r.w_goal:g}-{r.w_smooth:g}-{r.w_collision:g}_a{r.alpha:g}"
-        return f"{'transformer' if cfg.policy.name == 'transformer' else 'vanilla'}{'_kin' if cfg.env.kinematics else ''}"
+        policy = "transformer" if cfg.policy.name == "transformer" else "vanilla"
+        return f"{policy}_kin" if cfg.env.kinematics else policy
 
     def _row_run(self, row: str):
         cfg = self.cfg
@@ -193,9 +194,7 @@ class StageRunner:
         }
         return self.tracker.row_run(row, tags, dataclasses.asdict(cfg), self.config_yaml)
 
-    def _evaluate(
-        self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None
-    ) -> None:
+    def _evaluate(self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None) -> None:
         metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval).items()}
         metrics.update(extra or {})
         metrics["data_skipped_files"] = float(self.data.skipped.count)

@@ -141,9 +141,7 @@ class Tracker:
         self.parent = Run(self.client, parent_run_id)
 
     @contextmanager
-    def row_run(
-        self, row: str, tags: Mapping[str, str], config: Mapping[str, Any], config_yaml: str
-    ) -> Iterator[Run]:
+    def row_run(self, row: str, tags: Mapping[str, str], config: Mapping[str, Any], config_yaml: str) -> Iterator[Run]:
         """A child run for one table row; it ends FINISHED, or FAILED if the body raises."""
         all_tags = {"mlflow.parentRunId": self.parent.run_id, "row": row, **tags, **git_state()}
         info = self.client.create_run(self.experiment_id, run_name=row, tags=all_tags).info

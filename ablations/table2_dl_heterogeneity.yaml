@@ -1,0 +1,21 @@
+# Table 2 of the paper: ways of encoding the heterogeneous local context (Argoverse 1 val).
+name: dl_table
+title: "Table 2: heterogeneity encodings in the DL stage"
+experiment: dl_table
+report: table2_dl_heterogeneity
+command: python -m hybrid.train -m ablation=dl_table
+columns: [minADE, minFDE, MR, DAC]
+lower_is_better: [minADE, minFDE, MR]
+rows:
+  - key: none
+    label: "/ | /"
+    paper: {minADE: 0.735, minFDE: 1.160, MR: 0.124}
+  - key: type_attr
+    label: "Lane/Agent | /"
+    paper: {minADE: 0.727, minFDE: 1.149, MR: 0.122}
+  - key: dir_attr_type_stack
+    label: "L/R/F/B | Lane/Agent"
+    paper: {minADE: 0.712, minFDE: 1.138, MR: 0.121}
+  - key: type_attr_dir_stack
+    label: "Lane/Agent | L/R/F/B (paper's)"
+    paper: {minADE: 0.709, minFDE: 1.114, MR: 0.117}

@@ -1,0 +1,23 @@
+# Table 3 of the paper: vanilla vs Transformer PPO, with and without the kinematic model (val sub-scenes from
+# ground-truth key positions). `spline` is our non-learned reference through the same key positions.
+name: rl_table
+title: "Table 3: the RL stage (sub-scenes from ground-truth key positions)"
+experiment: rl_table
+report: table3_rl
+command: python -m hybrid.train -m ablation=rl_table
+columns: [minADE, minFDE, MR, DAC, collision_rate, feasible_rate, goal_reach_rate]
+lower_is_better: [minADE, minFDE, MR, collision_rate]
+rows:
+  - key: vanilla
+    label: Vanilla-PPO
+    paper: {minADE: 0.32, minFDE: 0.63}
+  - key: vanilla_kin
+    label: Vanilla-PPO + kinematics
+    paper: {minADE: 0.23, minFDE: 0.50}
+  - key: transformer
+    label: Transformer-PPO
+    paper: {minADE: 0.29, minFDE: 0.53}
+  - key: transformer_kin
+    label: Transformer-PPO + kinematics (paper's)
+    paper: {minADE: 0.19, minFDE: 0.43}
+  - {key: spline, label: Cubic spline through the key positions (reference)}

@@ -1,0 +1,117 @@
+# The whole study: data → Table 2 → Table 3 → reward grid → Table 1 → reports/.
+# DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and lists the
+# conf files it reads as deps. Stage outputs are also cached by config hash under .cache/stages.
+stages:
+  data:
+    cmd: python -m hybrid.data.prepare profile=${profile}
+    deps:
+      - hybrid/data
+      - conf/data
+      - conf/profile
+    params:
+      - profile
+    outs:
+      - .cache/data:
+          cache: false
+          persist: true
+    metrics:
+      - metrics/data.json:
+          cache: false
+  dl_table:
+    cmd: >-
+      python -m hybrid.train -m ablation=dl_table profile=${profile} seed=${seeds}
+      && python -m hybrid.report --metrics dl_table --metrics-out metrics/dl_table.json
+    deps:
+      - .cache/data
+      - hybrid/dl
+      - hybrid/data/features.py
+      - hybrid/data/dataset.py
+      - hybrid/eval
+      - hybrid/stages.py
+      - conf/model
+      - conf/trainer
+      - conf/row
+      - conf/ablation/dl_table.yaml
+    params:
+      - profile
+      - seeds
+    metrics:
+      - metrics/dl_table.json:
+          cache: false
+  rl_table:
+    cmd: >-
+      python -m hybrid.train -m ablation=rl_table profile=${profile} seed=${seeds}
+      && python -m hybrid.report --metrics rl_table --metrics-out metrics/rl_table.json
+    deps:
+      - .cache/data
+      - hybrid/rl
+      - hybrid/eval
+      - hybrid/stages.py
+      - conf/policy
+      - conf/env
+      - conf/reward
+      - conf/rl
+      - conf/row
+      - conf/ablation/rl_table.yaml
+    params:
+      - profile
+      - seeds
+    metrics:
+      - metrics/rl_table.json:
+          cache: false
+  reward_weights:
+    cmd: >-
+      python -m hybrid.train -m ablation=reward_weights profile=${profile}
+      && python -m hybrid.report --metrics reward_weights --metrics-out metrics/reward_weights.json
+    deps:
+      - .cache/data
+      - hybrid/rl
+      - hybrid/eval
+      - hybrid/stages.py
+      - conf/reward
+      - conf/rl
+      - conf/ablation/reward_weights.yaml
+    params:
+      - profile
+    metrics:
+      - metrics/reward_weights.json:
+          cache: false
+  main_table:
+    cmd: >-
+      python -m hybrid.train -m ablation=main_table profile=${profile} seed=${seeds}
+      && python -m hybrid.report --metrics main_table --metrics-out metrics/main_table.json
+    deps:
+      - .cache/data
+      - hybrid
+      - conf
+    params:
+      - profile
+      - seeds
+    metrics:
+      - metrics/main_table.json:
+          cache: false
+  report:
+    cmd: python -m hybrid.report
+    deps:
+      - hybrid/report.py
+      - ablations
+      - metrics/dl_table.json
+      - metrics/rl_table.json
+      - metrics/reward_weights.json
+      - metrics/main_table.json
+    outs:
+      - reports/table1_main.md:
+          cache: false
+      - reports/table2_dl_heterogeneity.md:
+          cache: false
+      - reports/table3_rl.md:
+          cache: false
+      - reports/reward_weights.md:
+          cache: false
+      - reports/claims.md:
+          cache: false
+      - reports/README.md:
+          cache: false
+    plots:
+      - reports/figures:
+          cache: false

@@ -1,0 +1,57 @@
+"""A recording reads back with rerun's own reader and holds the documented entities and frames."""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from hybrid.eval.prediction import KeyPositions, Prediction
+from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
+from tests.eval.scenes import make_lanes, make_scene, square_area
+
+
+def _scene():
+    steps = np.arange(50) * 0.1
+    positions = np.stack([np.stack([steps * 10.0, np.zeros(50)], -1), np.stack([steps * 8.0, np.full(50, 3.5)], -1)])
+    lanes = make_lanes([np.stack([np.linspace(0, 60, 20), np.zeros(20)], -1)], [[]], 50)
+    return make_scene(positions, 20, focal=[True, False], lanes=lanes, drivable_area=square_area(-5, 60))
+
+
+def test_recording_reads_back_with_entities_and_frames(tmp_path):
+    scene = _scene()
+    rows = np.array([0, 1])
+    future = scene.agents.position[:, 20:][:, None].repeat(2, axis=1)
+    prediction = Prediction(future, np.full((2, 2), 0.5, np.float32), np.zeros(2, np.int64), rows)
+    keys_at = future[:, :, [9, 19, 29]]
+    keys = KeyPositions(
+        keys_at, keys_at + 0.1, prediction.probabilities, np.zeros(2, np.int64), rows, np.array([10, 20, 30])
+    )
+    rollout = RecordedRollout(
+        positions=future[:, 0],
+        reward_terms={"goal": np.ones((2, 30)), "collision": np.zeros((2, 30))},
+        subscene_id=np.array([0, 0]),
+    )
+    path = record(tmp_path / "run.rrd", [scene], pick_scenes([scene], 8), prediction, keys, rollout)
+    assert path.exists() and not list(tmp_path.glob(".*.tmp"))
+
+    entities: set[str] = set()
+    frames: set[int] = set()
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        entities.add(str(chunk.entity_path))
+        if "frame" in chunk.timeline_names:
+            frames.update(chunk.to_record_batch().column("frame").to_pylist())
+    root = "/scenes/scene"
+    for entity in (
+        "map/centerlines",
+        "map/drivable_area",
+        "agents/history",
+        "agents/future",
+        "dl/modes",
+        "key_positions/raw",
+        "key_positions/calibrated",
+        "subscenes",
+        "rl/agents",
+        "rl/reward/goal",
+    ):
+        assert f"{root}/{entity}" in entities, entity
+    assert frames == set(range(30))
