@@ -21,7 +21,7 @@ from hybrid.data.sources import LoadedData, load_splits
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor, SplinePredictor
 from hybrid.eval.evaluate import evaluate
 from hybrid.eval.prediction import KeyPositions, Prediction
-from hybrid.tracking.runs import Run, Tracker
+from hybrid.tracking.runs import Run, Tracker, git_state
 
 log = logging.getLogger(__name__)
 
@@ -47,12 +47,29 @@ class StageRunner:
         if not self.val:
             raise ValueError(f"the val split of data={cfg.data.name} is empty: nothing to evaluate")
         self.results: Results = {}
+        config = dataclasses.asdict(cfg)
+        config.pop("tracking")
+        self.config_hash = config_hash(config, git_state()["git_commit"])
 
     # ---- rows -------------------------------------------------------------------------------
     def run(self) -> Results:
-        for row in self.cfg.stage.rows:
-            getattr(self, f"_row_{row}")()
+        """Each row of the stage, skipping rows whose finished run (same config hash) is already in MLflow."""
+        for kind in self.cfg.stage.rows:
+            name = self._row_name(kind)
+            finished = self.tracker.finished_row(name, self.config_hash) if self.cfg.tracking.skip_finished else None
+            if finished is not None:
+                log.info("row %s: a finished run with config hash %s exists; skipping", name, self.config_hash)
+                self.results[name] = finished
+                continue
+            getattr(self, f"_row_{kind}")()
         return self.results
+
+    def _row_name(self, kind: str) -> str:
+        if kind == "dl":
+            return self._dl_row_name()
+        if kind == "rl":
+            return self._rl_row_name()
+        return kind
 
     def _row_cv(self) -> None:
         with self._row_run("cv") as run:
@@ -191,6 +208,7 @@ class StageRunner:
             "seed": str(cfg.seed),
             "data": cfg.data.name,
             "data_manifest": self.data.manifest_hash,
+            "config_hash": self.config_hash,
         }
         return self.tracker.row_run(row, tags, dataclasses.asdict(cfg), self.config_yaml)
 

@@ -10,7 +10,7 @@ from mlflow.entities import RunStatus
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig
 
-from hybrid.tracking.runs import prepare_experiment, tracking_uri
+from hybrid.tracking.runs import mark_dead_runs, prepare_experiment, process_tags, tracking_uri
 
 PARENT_RUN_ENV = "HYBRID_MLFLOW_PARENT_RUN_ID"
 
@@ -24,7 +24,11 @@ class MlflowSweepCallback(Callback):
         experiment = config.tracking.experiment
         client = MlflowClient(uri)
         experiment_id = prepare_experiment(uri, experiment)
+        killed = mark_dead_runs(client, experiment_id)
+        if killed:
+            print(f"[hybrid] marked {killed} run(s) left RUNNING by a killed process as KILLED")
         tags = {"sweep": "true", "ablation": str(config.tracking.ablation), "profile": config.profile_name}
+        tags.update(process_tags())
         run = client.create_run(experiment_id, run_name=f"{experiment}-sweep", tags=tags)
         os.environ[PARENT_RUN_ENV] = run.info.run_id
 

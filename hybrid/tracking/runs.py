@@ -53,6 +53,33 @@ def prepare_experiment(uri: str, experiment: str) -> str:
         return client.get_experiment_by_name(experiment).experiment_id
 
 
+def mark_dead_runs(client: MlflowClient, experiment_id: str) -> int:
+    """Runs left RUNNING by a killed process on this host are marked KILLED; returns how many."""
+    host = platform.node()
+    stale = client.search_runs([experiment_id], filter_string="attributes.status = 'RUNNING'", max_results=5000)
+    marked = 0
+    for run in stale:
+        pid = run.data.tags.get("pid")
+        if run.data.tags.get("host") == host and pid is not None and not _alive(int(pid)):
+            client.set_terminated(run.info.run_id, RunStatus.to_string(RunStatus.KILLED))
+            marked += 1
+    return marked
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def process_tags() -> dict[str, str]:
+    return {"host": platform.node(), "pid": str(os.getpid())}
+
+
 def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
     """Nested config → `{"a.b": "value"}`, as MLflow params."""
     flat: dict[str, str] = {}
@@ -137,13 +164,15 @@ class Tracker:
         self.experiment_id = prepare_experiment(uri, experiment)
         self.owns_parent = parent_run_id is None
         if parent_run_id is None:
-            parent_run_id = self.client.create_run(self.experiment_id, run_name=job_name).info.run_id
+            mark_dead_runs(self.client, self.experiment_id)
+            info = self.client.create_run(self.experiment_id, run_name=job_name, tags=process_tags()).info
+            parent_run_id = info.run_id
         self.parent = Run(self.client, parent_run_id)
 
     @contextmanager
     def row_run(self, row: str, tags: Mapping[str, str], config: Mapping[str, Any], config_yaml: str) -> Iterator[Run]:
         """A child run for one table row; it ends FINISHED, or FAILED if the body raises."""
-        all_tags = {"mlflow.parentRunId": self.parent.run_id, "row": row, **tags, **git_state()}
+        all_tags = {"mlflow.parentRunId": self.parent.run_id, "row": row, **tags, **git_state(), **process_tags()}
         info = self.client.create_run(self.experiment_id, run_name=row, tags=all_tags).info
         run = Run(self.client, info.run_id)
         try:
@@ -156,6 +185,18 @@ class Tracker:
             self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FAILED))
             raise
         self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FINISHED))
+
+    def finished_row(self, row: str, config_hash: str) -> dict[str, float] | None:
+        """The metrics of a finished run of this row with the same config hash, if one exists."""
+        runs = self.client.search_runs(
+            [self.experiment_id],
+            filter_string=(
+                f"tags.row = '{row}' and tags.config_hash = '{config_hash}' and attributes.status = 'FINISHED'"
+            ),
+            max_results=1,
+            order_by=["attributes.start_time DESC"],
+        )
+        return dict(runs[0].data.metrics) if runs else None
 
     def close(self, failed: bool = False) -> None:
         if self.owns_parent:

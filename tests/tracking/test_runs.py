@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from mlflow.tracking import MlflowClient
 
-from hybrid.tracking.runs import TrackingUnavailable, Tracker, flatten, prepare_experiment, tracking_uri
+from hybrid.tracking.runs import Tracker, TrackingUnavailable, flatten, prepare_experiment, tracking_uri
 
 
 def test_uri_precedence(monkeypatch):

@@ -1,0 +1,84 @@
+"""The config tree composes for every group option, and bad values are rejected naming the key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import ConfigCompositionException
+
+from hybrid.config import register_configs, to_config
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+register_configs()
+
+
+def _compose(*overrides: str, hydra: bool = False):
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+        return compose("config", overrides=list(overrides), return_hydra_config=hydra)
+
+
+@pytest.mark.parametrize(
+    "group",
+    ["data", "model", "trainer", "policy", "env", "reward", "rl", "eval", "stage", "tracking", "profile", "row"],
+)
+def test_every_group_option_composes_and_validates(group):
+    for option in sorted((CONF / group).glob("*.yaml")):
+        extra = ["data.root=/some/where"] if group == "data" and option.stem != "synthetic" else []
+        config = to_config(_compose(f"{group}={option.stem}", *extra))
+        assert config is not None
+
+
+def test_rows_set_what_the_table_varies():
+    vanilla = to_config(_compose("row=vanilla"))
+    assert (vanilla.policy.name, vanilla.env.kinematics, vanilla.row_name) == ("mlp", False, "vanilla")
+    paper = to_config(_compose("row=transformer_kin"))
+    assert (paper.policy.name, paper.env.kinematics) == ("transformer", True)
+    assert to_config(_compose("row=dir_attr_type_stack")).model.heterogeneity == "dir_attr_type_stack"
+
+
+@pytest.mark.parametrize(
+    ("ablation", "stage", "rows"),
+    [
+        ("dl_table", "dl", "none,type_attr,dir_attr_type_stack,type_attr_dir_stack"),
+        ("rl_table", "rl", "vanilla,vanilla_kin,transformer,transformer_kin"),
+        ("main_table", "hybrid", None),
+        ("reward_weights", "rl", None),
+    ],
+)
+def test_ablations_are_sweeps(ablation, stage, rows):
+    cfg = _compose(f"ablation={ablation}", hydra=True)
+    assert cfg.hydra.mode.name == "MULTIRUN"
+    assert cfg.stage.name == stage and cfg.tracking.ablation == ablation and cfg.tracking.experiment == ablation
+    params = cfg.hydra.sweeper.params
+    if rows:
+        assert params.row == rows and params.seed == "0,1,2"
+    assert len(params) >= 1
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("reward.alpha=1.5", "reward.alpha"),
+        ("model.heterogeneity=bogus", "model.heterogeneity"),
+        ("data.num_observed=1", "data.num_observed"),
+        ("stage.rows=[cv,nonsense]", "stage.rows"),
+        ("policy.name=lstm", "policy.name"),
+    ],
+)
+def test_bad_values_are_rejected_with_their_key(override, message):
+    with pytest.raises(ValueError, match=message):
+        to_config(_compose(override))
+
+
+def test_wrong_types_and_unknown_keys_are_rejected():
+    with pytest.raises(ConfigCompositionException, match=r"trainer\.max_epochs"):
+        _compose("trainer.max_epochs=many")
+    with pytest.raises(Exception, match="nonexistent"):
+        _compose("model.nonexistent=1")
+
+
+def test_real_data_needs_a_root():
+    with pytest.raises(Exception, match="root"):
+        to_config(_compose("data=av1"))
