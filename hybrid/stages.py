@@ -215,7 +215,7 @@ class StageRunner:
     def _evaluate(self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None) -> None:
         metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval).items()}
         metrics.update(extra or {})
-        metrics["data_skipped_files"] = float(self.data.skipped.count)
+        metrics["data_skipped_files"] = float(len(self.data.skipped))
         bad = [k for k, v in metrics.items() if not np.isfinite(v)]
         if bad:
             raise FloatingPointError(f"row {row}: non-finite metrics {bad}")

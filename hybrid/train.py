@@ -31,7 +31,7 @@ def print_results(results: Results, title: str) -> None:
     for row, metrics in results.items():
         cells = [f"{metrics[f'val_{c}']:.3f}" if f"val_{c}" in metrics else "—" for c in TABLE_COLUMNS]
         table.add_row(row, *cells)
-    Console().print(table)
+    Console(width=150).print(table)
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
@@ -47,7 +47,10 @@ def main(cfg: DictConfig) -> None:
         failed = False
     finally:
         tracker.close(failed=failed)
-    print_results(results, f"{config.stage.name} · {config.data.name} · profile={config.profile_name} · seed={config.seed}")
+    print_results(
+        results,
+        f"{config.stage.name} · {config.data.name} · profile={config.profile_name} · seed={config.seed}",
+    )
 
 
 if __name__ == "__main__":

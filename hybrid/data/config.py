@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 from hybrid.validation import check_choice, check_range
 
+SYNTHETIC_FAMILIES = ("straight", "curved", "intersection", "t_junction", "merge")
+
 
 @dataclass
 class SyntheticConfig:
@@ -27,6 +29,9 @@ class SyntheticConfig:
         check_range("data.synthetic.density", self.density, 0.0)
         check_range("data.synthetic.position_noise", self.position_noise, 0.0, 5.0)
         check_range("data.synthetic.dropout_probability", self.dropout_probability, 0.0, 1.0)
+        for name, weight in self.families.items():
+            check_choice("data.synthetic.families", name, SYNTHETIC_FAMILIES)
+            check_range(f"data.synthetic.families.{name}", weight, 0.0)
         if not any(w > 0 for w in self.families.values()):
             raise ValueError("config key 'data.synthetic.families' needs at least one family with weight > 0")
 

@@ -1,0 +1,103 @@
+"""Vectorised map geometry shared by every consumer: drivable-area tests and polyline projection.
+
+All functions take world-frame numpy arrays and broadcast over points, polygons and polylines,
+so that metrics (DAC), calibration, lane-following baselines and sub-scene extraction never
+loop over agents.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hybrid.data.scene import DrivableArea, Lanes
+
+_POINT_CHUNK = 4096  # points per block, bounds the [chunk, edges] temporaries to a few MB
+
+
+def points_in_drivable_area(points: np.ndarray, area: DrivableArea) -> np.ndarray:
+    """Whether each point lies inside any polygon of `area` (even-odd ray casting).
+
+    `points` is [..., 2]; the result has shape [...]. Padded vertices repeat the last real
+    vertex, so together with the closing edge (last vertex → first) they form zero-length
+    edges that never count as crossings.
+    """
+    points = np.asarray(points, np.float64)
+    if points.shape[-1] != 2:
+        raise ValueError(f"points must have a trailing dimension of 2, got shape {points.shape}")
+    flat = points.reshape(-1, 2)
+    if len(area) == 0 or flat.shape[0] == 0:
+        return np.zeros(points.shape[:-1], bool)
+    start = area.vertices.astype(np.float64)  # [G, V, 2]
+    end = np.roll(start, -1, axis=1)  # edge i runs from vertex i to vertex i + 1, the last one closes
+    x1, y1 = start[..., 0].reshape(-1), start[..., 1].reshape(-1)  # [G*V]
+    x2, y2 = end[..., 0].reshape(-1), end[..., 1].reshape(-1)
+    num_polygons, num_vertices = start.shape[:2]
+    dy = y2 - y1
+    slope = np.divide(x2 - x1, dy, out=np.zeros_like(dy), where=dy != 0)
+    inside = np.empty(flat.shape[0], bool)
+    for lo in range(0, flat.shape[0], _POINT_CHUNK):
+        px = flat[lo : lo + _POINT_CHUNK, 0:1]
+        py = flat[lo : lo + _POINT_CHUNK, 1:2]
+        straddles = (y1 > py) != (y2 > py)  # [n, G*V]; false for horizontal and zero-length edges
+        crossing_x = x1 + (py - y1) * slope
+        crossings = straddles & (px < crossing_x)
+        parity = crossings.reshape(-1, num_polygons, num_vertices).sum(axis=2) % 2  # [n, G]
+        inside[lo : lo + _POINT_CHUNK] = parity.any(axis=1)
+    return inside.reshape(points.shape[:-1])
+
+
+def project_to_polylines(points: np.ndarray, polylines: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest point of every polyline to every point.
+
+    points [N, 2], polylines [L, P, 2] → (distance [N, L], projected point [N, L, 2],
+    heading of the nearest segment [N, L]). Zero-length segments (padding) are handled: they
+    project onto their single point, and take the heading of the polyline's previous segment
+    where one exists.
+    """
+    points = np.asarray(points, np.float64)
+    polylines = np.asarray(polylines, np.float64)
+    if points.ndim != 2 or points.shape[1] != 2:
+        raise ValueError(f"points must be [N, 2], got shape {points.shape}")
+    if polylines.ndim != 3 or polylines.shape[2] != 2 or polylines.shape[1] < 2:
+        raise ValueError(f"polylines must be [L, P>=2, 2], got shape {polylines.shape}")
+    start = polylines[:, :-1]  # [L, S, 2]
+    delta = polylines[:, 1:] - start
+    length_sq = (delta**2).sum(-1)  # [L, S]
+    heading = _segment_headings(delta, length_sq)
+    num_points, num_lines = points.shape[0], polylines.shape[0]
+    distance = np.empty((num_points, num_lines))
+    projected = np.empty((num_points, num_lines, 2))
+    tangent = np.empty((num_points, num_lines))
+    chunk = max(1, _POINT_CHUNK * 16 // max(1, num_lines * start.shape[1]))
+    lines = np.arange(num_lines)[None, :]
+    for lo in range(0, num_points, chunk):
+        rel = points[lo : lo + chunk, None, None, :] - start[None]  # [n, L, S, 2]
+        along = np.divide((rel * delta).sum(-1), length_sq, out=np.zeros(rel.shape[:-1]), where=length_sq > 0)
+        along = np.clip(along, 0.0, 1.0)
+        offset = rel - along[..., None] * delta
+        dist_sq = (offset**2).sum(-1)  # [n, L, S]
+        best = dist_sq.argmin(axis=2)  # [n, L]
+        best_along = np.take_along_axis(along, best[..., None], axis=2)[..., 0]
+        distance[lo : lo + chunk] = np.sqrt(np.take_along_axis(dist_sq, best[..., None], axis=2)[..., 0])
+        projected[lo : lo + chunk] = start[lines, best] + best_along[..., None] * delta[lines, best]
+        tangent[lo : lo + chunk] = heading[lines, best]
+    return distance, projected, tangent
+
+
+def _segment_headings(delta: np.ndarray, length_sq: np.ndarray) -> np.ndarray:
+    """Heading of each segment; a zero-length segment inherits the last non-degenerate one before it."""
+    heading = np.arctan2(delta[..., 1], delta[..., 0])
+    real = length_sq > 0
+    index = np.where(real, np.arange(real.shape[1])[None, :], 0)
+    index = np.maximum.accumulate(index, axis=1)
+    return np.take_along_axis(heading, index, axis=1)
+
+
+def distance_to_boundaries(points: np.ndarray, lanes: Lanes) -> np.ndarray:
+    """Minimum distance [N] from each point to any left or right lane boundary (inf without lanes)."""
+    points = np.asarray(points, np.float64)
+    if len(lanes) == 0:
+        return np.full(points.shape[0], np.inf)
+    boundaries = np.concatenate([lanes.left_boundary, lanes.right_boundary], axis=0)
+    distance, _, _ = project_to_polylines(points, boundaries)
+    return distance.min(axis=1)

@@ -1,0 +1,223 @@
+"""The one entry point from a `DataConfig` to train/val/test lists of scenes, cached on disk.
+
+Synthetic scenes are generated with one seed per split derived from `data.seed`, so a split
+does not change when another split's size does. Argoverse files are split by the dataset's own
+train/val/test folders when `data.root` has them, otherwise by a seeded shuffle of the sorted
+file list that fills val first, then test, then train (one scenario still makes a val split).
+Either way the result is cached under `data.cache_dir/<hash>/` and reused while the hash of
+the config, the file list and the loader code is unchanged.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import hashlib
+import logging
+import math
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from hybrid.data.argoverse1 import AV1_DT, load_av1_csv
+from hybrid.data.cache import config_hash, read_cache, read_manifest, write_cache
+from hybrid.data.config import DataConfig
+from hybrid.data.errors import DataError, SkipReport
+from hybrid.data.scene import Scene
+from hybrid.validation import ConfigError
+
+SPLITS = ("train", "val", "test")
+# folder names of the splits in the released datasets (AV1: train, val, test_obs; AV2: train, val, test)
+SPLIT_FOLDERS = {"train": ("train",), "val": ("val", "validation"), "test": ("test", "test_obs")}
+SOURCE_DT = {"av1": AV1_DT, "av2": 0.1}  # both Argoverse releases are sampled at 10 Hz
+# code whose changes must invalidate cached scenes, per source
+SOURCE_CODE = {
+    "synthetic": ("scene.py", "synthetic"),
+    "av1": ("scene.py", "argoverse1.py"),
+    "av2": ("scene.py", "argoverse2.py"),
+}
+NOT_HASHED = ("cache_dir", "num_workers")  # they change where and how fast, not what
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass
+class LoadedData:
+    splits: dict[str, list[Scene]]  # train / val / test
+    manifest_hash: str  # the cache key: hash of the data config, the input files and the loader code
+    skipped: SkipReport
+    cache_dir: Path
+
+
+def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
+    """Scenes of every split for `cfg`, from the cache when it matches, else built and cached."""
+    if cfg.name == "synthetic":
+        items, fingerprint = {}, []
+    else:
+        _check_dt(cfg)
+        items = assign_splits(cfg)
+        fingerprint = [
+            [split, str(path.relative_to(cfg.root)), _size(path)] for split in SPLITS for path in items[split]
+        ]
+    key = data_hash(cfg, fingerprint)
+    cache_dir = Path(cfg.cache_dir) / key
+
+    cached = read_cache(cache_dir, key)
+    if cached is not None:
+        cached = {split: cached[split] for split in SPLITS}
+        skipped = SkipReport.from_dict(read_manifest(cache_dir).extra["skipped"])
+        log.info("loaded %s scenes from %s", {s: len(v) for s, v in cached.items()}, cache_dir)
+        return LoadedData(cached, key, skipped, cache_dir)
+
+    if cfg.name == "synthetic":
+        splits, skipped = _generate(cfg, progress), SkipReport()
+    else:
+        splits, skipped = _parse(cfg, items, progress)
+    if skipped:
+        log.warning("%s: %s", cfg.name, skipped.summary())
+    write_cache(cache_dir, splits, key, extra={"source": cfg.name, "skipped": skipped.to_dict()})
+    log.info("cached %s scenes in %s", {s: len(v) for s, v in splits.items()}, cache_dir)
+    return LoadedData(splits, key, skipped, cache_dir)
+
+
+def data_hash(cfg: DataConfig, fingerprint: list) -> str:
+    """Hash of what decides the scenes: the config keys that matter, the input files, the code."""
+    settings = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_HASHED}
+    if cfg.name == "synthetic":
+        settings.pop("root")
+    else:
+        settings.pop("synthetic")
+        settings["root"] = str(Path(cfg.root).resolve())
+    package = Path(__file__).parent
+    code = hashlib.sha256()
+    for name in SOURCE_CODE[cfg.name]:
+        for path in sorted((package / name).rglob("*.py")) if (package / name).is_dir() else [package / name]:
+            code.update(path.name.encode() + path.read_bytes())
+    return config_hash({"data": settings, "files": fingerprint, "code": code.hexdigest()})
+
+
+def split_seed(seed: int, split: str) -> int:
+    """An independent, fixed seed per split."""
+    return int(np.random.SeedSequence([seed, SPLITS.index(split)]).generate_state(1)[0])
+
+
+def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
+    """The files (AV1) or scenario directories (AV2) of each split, at most `num_<split>` each."""
+    root = Path(cfg.root)
+    if not root.is_dir():
+        raise ConfigError(f"config key 'data.root' = {cfg.root!r} is not a directory")
+    wanted = {split: getattr(cfg, f"num_{split}") for split in SPLITS}
+    folders = {split: next((root / n for n in SPLIT_FOLDERS[split] if (root / n).is_dir()), None) for split in SPLITS}
+    if any(folders.values()):
+        chosen = {}
+        for split, folder in folders.items():
+            found = list_items(folder, cfg.name) if folder else []
+            order = np.random.default_rng(split_seed(cfg.seed, split)).permutation(len(found))
+            chosen[split] = [found[i] for i in order[: wanted[split]]]
+            if folder is None:
+                log.info(
+                    "%s has no %s folder (%s): the %s split is empty",
+                    root,
+                    split,
+                    SPLIT_FOLDERS[split],
+                    split,
+                )
+    else:
+        found = list_items(root, cfg.name)
+        order = np.random.default_rng(cfg.seed).permutation(len(found))
+        shuffled = [found[i] for i in order]
+        num_val = min(wanted["val"], len(shuffled))
+        num_test = min(wanted["test"], len(shuffled) - num_val)
+        chosen = {
+            "val": shuffled[:num_val],
+            "test": shuffled[num_val : num_val + num_test],
+            "train": shuffled[num_val + num_test : num_val + num_test + wanted["train"]],
+        }
+    if not any(chosen.values()) and any(wanted.values()):
+        raise ConfigError(f"config key 'data.root' = {cfg.root!r} holds no {cfg.name} scenarios")
+    for split in SPLITS:
+        if len(chosen[split]) < wanted[split]:
+            log.info(
+                "data.num_%s = %d but %s offers %d: using %d",
+                split,
+                wanted[split],
+                root,
+                len(chosen[split]),
+                len(chosen[split]),
+            )
+    return chosen
+
+
+def list_items(directory: Path, source: str) -> list[Path]:
+    """Sorted AV1 CSV files, or AV2 scenario directories (those holding a scenario parquet)."""
+    if source == "av1":
+        return sorted(directory.rglob("*.csv"))
+    return sorted({path.parent for path in directory.rglob("scenario_*.parquet")})
+
+
+def _size(path: Path) -> int:
+    return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.iterdir() if p.is_file())
+
+
+def _check_dt(cfg: DataConfig) -> None:
+    if not math.isclose(cfg.dt, SOURCE_DT[cfg.name]):
+        raise ConfigError(f"config key 'data.dt' = {cfg.dt!r} must be {SOURCE_DT[cfg.name]} for {cfg.name} (10 Hz)")
+
+
+def _generate(cfg: DataConfig, progress: bool) -> dict[str, list[Scene]]:
+    # imported on use: the generator is the synthetic source's own dependency
+    from hybrid.data.synthetic.generate import generate_scenes
+
+    return {
+        split: generate_scenes(
+            cfg.synthetic,
+            cfg.num_observed,
+            cfg.num_future,
+            cfg.dt,
+            split_seed(cfg.seed, split),
+            getattr(cfg, f"num_{split}"),
+            progress,
+        )
+        for split in SPLITS
+    }
+
+
+def _load_one(source: str, num_observed: int, num_future: int, path: Path) -> Scene | DataError:
+    """Parse one item; a DataError is returned, not raised, so the caller decides to skip or stop."""
+    if source == "av1":
+        loader = load_av1_csv
+    else:
+        # imported on use: av2 is an optional extra that only this source needs
+        from hybrid.data.argoverse2 import load_av2_scenario as loader
+    try:
+        return loader(path, num_observed, num_future)
+    except DataError as error:
+        return error
+
+
+def _parse(cfg: DataConfig, items: dict[str, list[Path]], progress: bool) -> tuple[dict[str, list[Scene]], SkipReport]:
+    """Parse every item, in `num_workers` processes when more than one; honour `skip_invalid`."""
+    jobs = [(split, path) for split in SPLITS for path in items[split]]
+    load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future)
+    splits: dict[str, list[Scene]] = {split: [] for split in SPLITS}
+    skipped = SkipReport()
+    parallel = cfg.num_workers > 1 and len(jobs) > 1
+    with ProcessPoolExecutor(cfg.num_workers) if parallel else contextlib.nullcontext() as pool:
+        paths = [path for _, path in jobs]
+        chunk = max(1, len(jobs) // (4 * max(cfg.num_workers, 1)))
+        results = pool.map(load, paths, chunksize=chunk) if parallel else map(load, paths)
+        for (split, _), result in zip(
+            jobs, tqdm(results, total=len(jobs), desc=cfg.name, disable=not progress), strict=True
+        ):
+            if isinstance(result, DataError):
+                if not cfg.skip_invalid:
+                    if parallel:
+                        pool.shutdown(wait=False, cancel_futures=True)
+                    raise result
+                skipped.add(result)
+            else:
+                splits[split].append(result)
+    return splits, skipped

@@ -1,0 +1,140 @@
+"""Trajectory metrics over K modes, on plain arrays so that each one can be checked by hand.
+
+Accuracy follows the argoverse-api / av2 convention: the best mode of an agent is the one with
+the smallest final displacement error, and minADE is that mode's ADE (not the smallest ADE).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hybrid.data.geometry import points_in_drivable_area
+from hybrid.data.scene import DrivableArea
+
+
+def displacement_errors(
+    trajectories: np.ndarray, ground_truth: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """ADE and FDE of every mode: `[N, K, F, 2]`, `[N, F, 2]`, `[N, F]` -> `ade [N, K]`, `fde [N, K]`.
+
+    ADE averages over the valid future steps only; FDE is taken at the last valid step, so a
+    track that ends early is scored where the ground truth still exists.
+    """
+    if trajectories.ndim != 4 or ground_truth.shape != (trajectories.shape[0], *trajectories.shape[2:]):
+        raise ValueError(
+            f"trajectories {trajectories.shape} and ground_truth {ground_truth.shape} must be [N, K, F, 2] "
+            "and [N, F, 2]"
+        )
+    if valid.shape != ground_truth.shape[:2]:
+        raise ValueError(f"valid {valid.shape} must be [N, F] = {ground_truth.shape[:2]}")
+    if not valid.any(axis=1).all():
+        raise ValueError("every agent needs at least one valid future step to be scored")
+    errors = np.linalg.norm(trajectories - ground_truth[:, None], axis=-1)  # [N, K, F]
+    weights = valid[:, None, :]
+    ade = np.where(weights, errors, 0.0).sum(axis=-1) / weights.sum(axis=-1)
+    last_valid = valid.shape[1] - 1 - np.argmax(valid[:, ::-1], axis=1)  # [N]
+    fde = np.take_along_axis(errors, last_valid[:, None, None], axis=2)[..., 0]
+    return ade, fde
+
+
+def accuracy_metrics(
+    ade: np.ndarray, fde: np.ndarray, probabilities: np.ndarray, miss_threshold: float
+) -> dict[str, float]:
+    """minADE, minFDE, MR and brier-minFDE, averaged over agents, from per-mode errors `[N, K]`.
+
+    brier-minFDE = minFDE + (1 - p_best)^2 with p_best the probability of the min-FDE mode, as in
+    av2's `compute_brier_fde` evaluated at the best mode.
+    """
+    if ade.shape != fde.shape or probabilities.shape != fde.shape or fde.ndim != 2:
+        raise ValueError(f"ade {ade.shape}, fde {fde.shape} and probabilities {probabilities.shape} must be [N, K]")
+    if fde.shape[0] == 0:
+        raise ValueError("no agents to score: accuracy metrics are undefined")
+    rows = np.arange(fde.shape[0])
+    best = fde.argmin(axis=1)
+    min_fde = fde[rows, best]
+    p_best = probabilities[rows, best]
+    return {
+        "minADE": float(ade[rows, best].mean()),
+        "minFDE": float(min_fde.mean()),
+        "MR": float((min_fde > miss_threshold).mean()),
+        "brier_minFDE": float((min_fde + (1.0 - p_best) ** 2).mean()),
+    }
+
+
+def mode_compliance(trajectories: np.ndarray, area: DrivableArea) -> np.ndarray:
+    """Per agent, the fraction of its K trajectories `[N, K, F, 2]` whose every point is drivable."""
+    inside = points_in_drivable_area(trajectories, area)  # [N, K, F]
+    return inside.all(axis=2).mean(axis=1)
+
+
+def drivable_area_compliance(trajectories: np.ndarray, area: DrivableArea | None) -> float | None:
+    """DAC of one scene's agents; None without a map, so that a caller records it as absent."""
+    if area is None or trajectories.shape[0] == 0:
+        return None
+    return float(mode_compliance(trajectories, area).mean())
+
+
+def colliding_pairs(positions: np.ndarray, collision_distance: float) -> tuple[int, int]:
+    """Pairs of agents `[M, F, 2]` that come closer than `collision_distance` at the same step.
+
+    Returns `(colliding, total)` pair counts, so that scenes can be pooled by the caller.
+    """
+    num_agents = positions.shape[0]
+    if num_agents < 2:
+        return 0, 0
+    gaps = np.linalg.norm(positions[:, None] - positions[None], axis=-1).min(axis=-1)  # [M, M]
+    first, second = np.triu_indices(num_agents, k=1)
+    return int((gaps[first, second] < collision_distance).sum()), int(first.size)
+
+
+def collision_rate(scene_positions: list[np.ndarray], collision_distance: float) -> float | None:
+    """Pooled pair collision rate over scenes, each `[M, F, 2]` (typically every agent's top-1 mode).
+
+    Pairs are counted over all scenes together, so a scene with many agents weighs more than one
+    with two; scenes with fewer than two agents contribute no pairs. None when there are no pairs.
+    """
+    counts = np.array([colliding_pairs(p, collision_distance) for p in scene_positions], np.int64)
+    total = int(counts[:, 1].sum()) if counts.size else 0
+    if total == 0:
+        return None
+    return float(counts[:, 0].sum() / total)
+
+
+def top1_trajectories(trajectories: np.ndarray, probabilities: np.ndarray) -> np.ndarray:
+    """The highest-probability mode of each agent: `[N, K, F, 2]`, `[N, K]` -> `[N, F, 2]`."""
+    best = probabilities.argmax(axis=1)
+    return trajectories[np.arange(trajectories.shape[0]), best]
+
+
+def kinematic_feasibility(
+    trajectories: np.ndarray,
+    current_position: np.ndarray,
+    current_velocity: np.ndarray,
+    dt: float,
+    max_curvature: float,
+    max_acceleration: float,
+    min_curvature_speed: float,
+) -> np.ndarray:
+    """Which trajectories `[N, K, F, 2]` a vehicle could drive: a bool `[N, K]`.
+
+    Velocities are backward differences at `dt`, starting from the observed current position and
+    velocity `[N, 2]`, so a jump at the first predicted step counts too. A trajectory is feasible
+    when the magnitude of every acceleration (longitudinal and lateral together) stays at or below
+    `max_acceleration` and the curvature (heading change per metre travelled) stays at or below
+    `max_curvature`. Curvature is ignored where the speed is below `min_curvature_speed`, where the
+    heading of a near-standstill is noise.
+    """
+    n, k = trajectories.shape[:2]
+    start = np.broadcast_to(current_position[:, None, None, :], (n, k, 1, 2))
+    path = np.concatenate([start, trajectories], axis=2)  # [N, K, F + 1, 2]
+    initial_velocity = np.broadcast_to(current_velocity[:, None, None, :], (n, k, 1, 2))
+    velocity = np.concatenate([initial_velocity, np.diff(path, axis=2) / dt], axis=2)  # [N, K, F + 1, 2]
+    acceleration = np.linalg.norm(np.diff(velocity, axis=2), axis=-1) / dt  # [N, K, F]
+
+    speed = np.linalg.norm(velocity, axis=-1)
+    heading = np.arctan2(velocity[..., 1], velocity[..., 0])
+    turn = np.abs((np.diff(heading, axis=2) + np.pi) % (2 * np.pi) - np.pi)  # wrapped to [0, pi]
+    travelled = 0.5 * (speed[..., 1:] + speed[..., :-1]) * dt
+    moving = (speed[..., 1:] >= min_curvature_speed) & (speed[..., :-1] >= min_curvature_speed)
+    curvature = np.where(moving, turn / np.maximum(travelled, 1e-9), 0.0)
+    return (acceleration <= max_acceleration).all(axis=2) & (curvature <= max_curvature).all(axis=2)
