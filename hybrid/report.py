@@ -26,7 +26,7 @@ from hybrid.tracking.runs import tracking_uri
 
 ABLATIONS_DIR = Path(__file__).resolve().parents[1] / "ablations"
 HIGHER_IS_BETTER = ("DAC", "feasible_rate", "goal_reach_rate")
-REWARD_CURVE_KEY = "train_episode_reward"
+REWARD_CURVE_KEY = "rl/episode_reward"
 
 
 @dataclass

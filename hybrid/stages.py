@@ -11,16 +11,23 @@ import hashlib
 import json
 import logging
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from hybrid.config import Config
+from hybrid.data.prepare import card_files, ensure_card
 from hybrid.data.scene import Scene
 from hybrid.data.sources import LoadedData, load_splits
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor, SplinePredictor
 from hybrid.eval.evaluate import evaluate
+from hybrid.eval.figures import draw_dl_vs_hybrid
+from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
+from hybrid.rl.rollout import RLPredictor
+from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, git_state
 
 log = logging.getLogger(__name__)
@@ -43,6 +50,7 @@ class StageRunner:
         self.tracker = tracker
         self.work_dir = Path(cfg.work_dir)
         self.data: LoadedData = load_splits(cfg.data)
+        ensure_card(self.data)
         self.val: list[Scene] = self.data.splits["val"]
         if not self.val:
             raise ValueError(f"the val split of data={cfg.data.name} is empty: nothing to evaluate")
@@ -93,26 +101,41 @@ class StageRunner:
             self._evaluate(run, "dl_spline", SplinePredictor(keys).predict(self.val))
 
     def _row_rl(self) -> None:
-        from hybrid.rl.subscene import ground_truth_key_positions
-
         row = self._rl_row_name()
         with self._row_run(row) as run:
-            keys = ground_truth_key_positions(self.val, self.cfg.rl.key_steps)
-            predictor = self._rl_predictor(run)
-            self._evaluate(run, row, predictor.predict(self.val, keys), extra=self._goal_reach(predictor, keys))
+            keys = self._ground_truth_keys()
+            cfg = self.cfg
+            untrained = RLPredictor.untrained(cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed)
+            initial = evaluate(untrained.predict(self.val, keys), self.val, cfg.eval)
+            rollout = self._rl_predictor(run).rollout(self.val, keys)
+            extra = {f"val_untrained_{k}": v for k, v in initial.items()}
+            extra["val_goal_reach_rate"] = self._goal_reach(rollout.trajectories, keys)
+            self._evaluate(run, row, rollout.prediction(), extra)
+            self._record(run, keys, rollout, dl_prediction=None)
 
     def _row_spline(self) -> None:
-        from hybrid.rl.subscene import ground_truth_key_positions
-
         with self._row_run("spline") as run:
-            keys = ground_truth_key_positions(self.val, self.cfg.rl.key_steps)
-            self._evaluate(run, "spline", SplinePredictor(keys).predict(self.val))
+            keys = self._ground_truth_keys()
+            prediction = SplinePredictor(keys).predict(self.val)
+            extra = {"val_goal_reach_rate": self._goal_reach(prediction.trajectories, keys)}
+            self._evaluate(run, "spline", prediction, extra)
 
     def _row_hybrid(self) -> None:
         with self._row_run("hybrid") as run:
-            keys = self._key_positions(self._dl_predictor(run), run)
-            predictor = self._rl_predictor(run)
-            self._evaluate(run, "hybrid", predictor.predict(self.val, keys))
+            dl = self._dl_predictor(run)
+            keys = self._key_positions(dl, run)
+            rollout = self._rl_predictor(run).rollout(self.val, keys)
+            prediction = rollout.prediction()
+            self._evaluate(
+                run, "hybrid", prediction, {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
+            )
+            dl_prediction = dl.predict(self.val)
+            self._record(run, keys, rollout, dl_prediction)
+            scenes = pick_scenes(self.val, min(3, len(self.val)))
+            figure = draw_dl_vs_hybrid(
+                self.val, scenes, dl_prediction, prediction, self._artifact_dir(run) / "fig4_dl_vs_hybrid.png"
+            )
+            run.log_artifact(figure, "figures")
 
     # ---- stage outputs, cached by config hash -----------------------------------------------
     def _dl_predictor(self, run: Run):
@@ -153,14 +176,13 @@ class StageRunner:
         run.log_metrics({f"calibration_{k}": v for k, v in stats.items()})
         return keys
 
-    def _rl_predictor(self, run: Run):
+    def _rl_predictor(self, run: Run) -> RLPredictor:
         from hybrid.rl.ppo import train_policy
-        from hybrid.rl.rollout import RLPredictor
 
         cfg = self.cfg
         sections = (cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.seed)
         out_dir = self.work_dir / "rl" / config_hash(*sections)
-        model = out_dir / "model.zip"
+        model = out_dir / "policy.zip"
         if model.exists():
             log.info("RL stage: reusing %s", model)
         else:
@@ -182,8 +204,32 @@ class StageRunner:
         run.log_artifact(model, "rl")
         return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
 
-    def _goal_reach(self, predictor, keys: KeyPositions) -> dict[str, float]:
-        return {}
+    def _goal_reach(self, trajectories: np.ndarray, keys: KeyPositions) -> float:
+        return goal_reach_rate(trajectories, keys.calibrated, keys.steps, self.cfg.eval.miss_threshold)
+
+    def _ground_truth_keys(self) -> KeyPositions:
+        from hybrid.rl.subscene import ground_truth_key_positions
+
+        return ground_truth_key_positions(self.val, self.cfg.rl.key_steps)
+
+    def _artifact_dir(self, run: Run) -> Path:
+        path = self.work_dir / "artifacts" / run.run_id
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+
+    def _record(self, run: Run, keys: KeyPositions, rollout, dl_prediction: Prediction | None) -> None:
+        """The rerun recording of the most interactive val scenes, as a run artifact."""
+        if self.cfg.tracking.rerun_scenes == 0:
+            return
+        best = np.argmax(keys.probabilities, axis=1)
+        rows = np.arange(len(best))
+        terms = {name: rollout.reward_terms[rows, best, :, i] for i, name in enumerate(rollout.reward_names)}
+        r = self.cfg.reward
+        terms["total"] = r.w_goal * terms["goal"] + r.w_smooth * terms["smooth"] + r.w_collision * terms["collision"]
+        recorded = RecordedRollout(rollout.positions[rows, best], terms, rollout.group[rows, best])
+        scenes = pick_scenes(self.val, self.cfg.tracking.rerun_scenes)
+        path = record(self._artifact_dir(run) / "rollouts.rrd", self.val, scenes, dl_prediction, keys, recorded)
+        run.log_artifact(path, "rerun")
 
     # ---- helpers ------------------------------------------------------------------------------
     def _dl_row_name(self) -> str:
@@ -199,7 +245,9 @@ class StageRunner:
         policy = "transformer" if cfg.policy.name == "transformer" else "vanilla"
         return f"{policy}_kin" if cfg.env.kinematics else policy
 
-    def _row_run(self, row: str):
+    @contextmanager
+    def _row_run(self, row: str) -> Iterator[Run]:
+        """A child run for `row`, holding the dataset card beside the resolved config."""
         cfg = self.cfg
         tags = {
             "ablation": str(cfg.tracking.ablation),
@@ -210,7 +258,10 @@ class StageRunner:
             "data_manifest": self.data.manifest_hash,
             "config_hash": self.config_hash,
         }
-        return self.tracker.row_run(row, tags, dataclasses.asdict(cfg), self.config_yaml)
+        with self.tracker.row_run(row, tags, dataclasses.asdict(cfg), self.config_yaml) as run:
+            for path in card_files(self.data):
+                run.log_artifact(path, "dataset_card")
+            yield run
 
     def _evaluate(self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None) -> None:
         metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval).items()}

@@ -182,6 +182,22 @@ def _markdown(card: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+CARD_FILES = ("card.json", "card.md", "scenes.png")
+
+
+def write_card(scenes: list[Scene], out: Path) -> dict:
+    """The dataset card (JSON + Markdown) and a panel of sample scenes, one per family first."""
+    card = describe(scenes)
+    _atomic_write(out / "card.json", lambda h: h.write(json.dumps(card, indent=2).encode()))
+    _atomic_write(out / "card.md", lambda h: h.write(_markdown(card).encode()))
+    by_family: dict[str, Scene] = {}
+    for scene in scenes:
+        by_family.setdefault(scene.city, scene)
+    firsts = {id(s) for s in by_family.values()}
+    draw_scene_panel([*by_family.values(), *(s for s in scenes if id(s) not in firsts)], out / "scenes.png")
+    return card
+
+
 def main(argv: list[str] | None = None) -> None:
     from hybrid.data.config import SyntheticConfig
     from hybrid.data.synthetic.generate import generate_scenes
@@ -197,15 +213,7 @@ def main(argv: list[str] | None = None) -> None:
     scenes = generate_scenes(
         SyntheticConfig(), args.num_observed, args.num_future, args.dt, args.seed, args.count, progress=True
     )
-    card = describe(scenes)
-    _atomic_write(args.out / "card.json", lambda h: h.write(json.dumps(card, indent=2).encode()))
-    _atomic_write(args.out / "card.md", lambda h: h.write(_markdown(card).encode()))
-    # one scene of each family first, then the rest in order
-    by_family = {}
-    for scene in scenes:
-        by_family.setdefault(scene.city, scene)
-    panel = list(by_family.values()) + [s for s in scenes if s not in by_family.values()]
-    draw_scene_panel(panel, args.out / "scenes.png")
+    card = write_card(scenes, args.out)
     print(_markdown(card))
 
 

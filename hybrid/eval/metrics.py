@@ -138,3 +138,12 @@ def kinematic_feasibility(
     moving = (speed[..., 1:] >= min_curvature_speed) & (speed[..., :-1] >= min_curvature_speed)
     curvature = np.where(moving, turn / np.maximum(travelled, 1e-9), 0.0)
     return (acceleration <= max_acceleration).all(axis=2) & (curvature <= max_curvature).all(axis=2)
+
+
+def goal_reach_rate(trajectories: np.ndarray, key_positions: np.ndarray, key_steps: np.ndarray, radius: float) -> float:
+    """Share of (agent, mode, key step) triples where the trajectory is within `radius` of its key position.
+
+    trajectories [N, K, F, 2], key_positions [N, K, n_key, 2], key_steps 1-based future steps [n_key].
+    """
+    reached = trajectories[:, :, np.asarray(key_steps) - 1] - key_positions
+    return float(np.mean(np.linalg.norm(reached, axis=-1) <= radius))

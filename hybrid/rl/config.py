@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from hybrid.validation import check_choice, check_range
+from hybrid.validation import ConfigError, check_choice, check_range
 
 
 @dataclass
@@ -14,9 +14,22 @@ class PolicyConfig:
     num_heads: int = 4
     num_encoder_layers: int = 2
     num_decoder_layers: int = 2
+    feedforward_dim: int = 128  # width of the Transformer's pointwise feed-forward blocks
+    lane_tokens: str = "lane"  # lane: nodes max-pooled per lane into one token | node: one token per node
+    net_arch: list[int] = field(default_factory=lambda: [64, 64])  # actor and critic MLP heads (SB3 net_arch)
 
     def __post_init__(self) -> None:
         check_choice("policy.name", self.name, ("transformer", "mlp"))
+        check_range("policy.dim", self.dim, 8, 1024)
+        check_range("policy.num_heads", self.num_heads, 1, self.dim)
+        if self.dim % self.num_heads:
+            raise ConfigError(f"config key 'policy.num_heads' = {self.num_heads} must divide policy.dim = {self.dim}")
+        check_range("policy.num_encoder_layers", self.num_encoder_layers, 0, 16)
+        check_range("policy.num_decoder_layers", self.num_decoder_layers, 1, 16)
+        check_range("policy.feedforward_dim", self.feedforward_dim, 8, 8192)
+        check_choice("policy.lane_tokens", self.lane_tokens, ("lane", "node"))
+        for width in self.net_arch:
+            check_range("policy.net_arch[*]", width, 1, 8192)
 
 
 @dataclass
@@ -27,9 +40,21 @@ class EnvConfig:
     max_steer_increment: float = 0.1  # rad per step
     max_speed: float = 30.0  # m/s
     max_speed_increment: float = 0.6  # m/s per step
+    max_agents: int = 8  # agents per simulated group (sub-scenes are merged up to this size)
+    points_per_lane: int = 8  # lane nodes kept per lane (evenly resampled from the scene's P points)
+    max_lanes: int = 8  # lanes per group observation (nearest lanes first)
+    position_scale: float = 30.0  # m, divides every position in the observation
 
     def __post_init__(self) -> None:
         check_range("env.wheelbase", self.wheelbase, 0.5, 10.0)
+        check_range("env.max_steer", self.max_steer, 0.01, 1.5)
+        check_range("env.max_steer_increment", self.max_steer_increment, 1e-4, self.max_steer)
+        check_range("env.max_speed", self.max_speed, 0.1, 100.0)
+        check_range("env.max_speed_increment", self.max_speed_increment, 1e-3, self.max_speed)
+        check_range("env.max_agents", self.max_agents, 1, 256)
+        check_range("env.points_per_lane", self.points_per_lane, 2, 256)
+        check_range("env.max_lanes", self.max_lanes, 1, 1024)
+        check_range("env.position_scale", self.position_scale, 1.0, 1000.0)
 
 
 @dataclass
@@ -38,21 +63,33 @@ class RewardConfig:
     w_smooth: float = 0.1
     w_collision: float = 0.5
     alpha: float = 0.6  # own reward vs the sub-scene mean
-    goal_sigma: float = 2.0
+    goal_sigma: float = 2.0  # m, width of the Gaussian heat map around the current key position
     key_step_bonus: float = 3.0
     smooth_form: str = "penalty"  # penalty | literal (the paper's printed -N(a; 0, sigma))
-    d_collision: float = 1.0
+    smooth_sigma_accel: float = 2.0  # m/s^2, scale of the longitudinal-acceleration term
+    smooth_sigma_steer: float = 0.05  # rad, scale of the front-wheel-angle-increment term
+    d_collision: float = 1.0  # m, minimum distance to another agent or to the road boundary
 
     def __post_init__(self) -> None:
+        for key in ("w_goal", "w_smooth", "w_collision"):
+            check_range(f"reward.{key}", getattr(self, key), 0.0)
         check_range("reward.alpha", self.alpha, 0.0, 1.0)
-        check_choice("reward.smooth_form", self.smooth_form, ("penalty", "literal"))
+        check_range("reward.goal_sigma", self.goal_sigma, 1e-3)
         check_range("reward.key_step_bonus", self.key_step_bonus, 1.0)
+        check_choice("reward.smooth_form", self.smooth_form, ("penalty", "literal"))
+        check_range("reward.smooth_sigma_accel", self.smooth_sigma_accel, 1e-4)
+        check_range("reward.smooth_sigma_steer", self.smooth_sigma_steer, 1e-5)
+        check_range("reward.d_collision", self.d_collision, 0.0)
 
 
 @dataclass
 class RLConfig:
     train_fraction: float = 0.01
-    interaction_radius: float = 10.0
+    interaction_radius: float = 10.0  # m, between key positions of the same step
+    lane_radius: float = 3.0  # m, a position farther than this from every centerline has no lane
+    lane_heading_tolerance: float = 90.0  # degrees, a lane counts when its direction is this close
+    key_steps: list[int] = field(default_factory=lambda: [10, 20, 30])  # 1-based future steps of the goals
+    num_envs: int = 16  # simultaneously simulated agents (buffer = n_steps * num_envs; paper 512 * 16)
     total_timesteps: int = 200_000
     n_steps: int = 512
     batch_size: int = 1024
@@ -61,7 +98,30 @@ class RLConfig:
     gamma: float = 0.95
     gae_lambda: float = 0.97
     clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    num_threads: int = 2  # torch intra-op threads for training and rollouts
 
     def __post_init__(self) -> None:
         check_range("rl.train_fraction", self.train_fraction, 0.0, 1.0)
+        check_range("rl.interaction_radius", self.interaction_radius, 0.0)
+        check_range("rl.lane_radius", self.lane_radius, 0.0)
+        check_range("rl.lane_heading_tolerance", self.lane_heading_tolerance, 0.0, 180.0)
+        if not self.key_steps:
+            raise ConfigError("config key 'rl.key_steps' needs at least one future step")
+        if any(b <= a for a, b in zip(self.key_steps[:-1], self.key_steps[1:], strict=True)) or self.key_steps[0] < 1:
+            raise ConfigError(f"config key 'rl.key_steps' = {self.key_steps} must be increasing and >= 1")
+        check_range("rl.num_envs", self.num_envs, 1, 65536)
+        check_range("rl.total_timesteps", self.total_timesteps, 1)
+        check_range("rl.n_steps", self.n_steps, 1)
+        check_range("rl.batch_size", self.batch_size, 2)
+        check_range("rl.n_epochs", self.n_epochs, 1, 100)
+        check_range("rl.learning_rate", self.learning_rate, 0.0, 1.0)
         check_range("rl.gamma", self.gamma, 0.0, 1.0)
+        check_range("rl.gae_lambda", self.gae_lambda, 0.0, 1.0)
+        check_range("rl.clip_range", self.clip_range, 0.0, 1.0)
+        check_range("rl.ent_coef", self.ent_coef, 0.0)
+        check_range("rl.vf_coef", self.vf_coef, 0.0)
+        check_range("rl.max_grad_norm", self.max_grad_norm, 0.0)
+        check_range("rl.num_threads", self.num_threads, 1, 256)

@@ -1,0 +1,237 @@
+"""RL-stage speed: the batched sub-scene VecEnv vs a per-agent gymnasium env, and PPO end to end.
+
+Both envs run the same vehicle model, observation and reward code on synthetic scenes; the per-agent
+env drives one agent per env (the other agents of its group replay a constant-velocity motion, so
+there is no sub-scene reward mixing) and is wrapped in SB3's DummyVecEnv, as a plain implementation
+would be. Prints JSON: `python -m benchmarks.bench_rl [--quick]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
+
+from hybrid.data.config import SyntheticConfig
+from hybrid.data.synthetic.generate import generate_scenes
+from hybrid.rl import reward as rewards
+from hybrid.rl import vehicle
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.env import SubSceneVecEnv, action_space, agent_features, lane_features, motion_features
+from hybrid.rl.env import observation_space as make_observation_space
+from hybrid.rl.pool import EpisodePool, build_pool
+from hybrid.rl.ppo import make_model
+from hybrid.rl.subscene import ground_truth_key_positions
+
+NAIVE_PPO_AGENT_STEPS_PER_S = 730.0  # STACK_NOTES: SB3 PPO + cross-attention extractor over a numpy env
+DT = 0.1
+
+
+class PerAgentEnv(gym.Env):
+    """One agent of one group per env; its group mates move at constant velocity."""
+
+    def __init__(
+        self, pool: EpisodePool, env_cfg: EnvConfig, reward_cfg: RewardConfig, key_steps: list[int], seed: int
+    ):
+        self.pool, self.env_cfg, self.reward_cfg = pool, env_cfg, reward_cfg
+        self.key_steps = np.asarray(key_steps)
+        self.horizon = int(self.key_steps.max())
+        self.observation_space = make_observation_space(env_cfg)
+        self.action_space = action_space()
+        self._rng = np.random.default_rng(seed)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        pool = self.pool
+        self.record = int(self._rng.integers(len(pool)))
+        self.member = int(self._rng.integers(pool.num_agents[self.record]))
+        r, m = self.record, [self.member]
+        self.state = vehicle.initial_state(
+            pool.start_position[r, m],
+            pool.start_heading[r, m],
+            pool.start_velocity[r, m],
+            pool.start_yaw_rate[r, m],
+            self.env_cfg,
+        )
+        self.others_valid = (np.arange(self.env_cfg.max_agents) < pool.num_agents[r])[None]
+        self.others_valid[0, self.member] = False
+        self.t = 0
+        return self._observe(), {}
+
+    def _others(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r = self.record
+        velocity = self.pool.start_velocity[r][None]
+        return self.pool.start_position[r][None] + velocity * self.t * DT, self.pool.start_heading[r][None], velocity
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        pool, r, cfg = self.pool, self.record, self.env_cfg
+        goal_index = np.searchsorted(self.key_steps, min(self.t + 1, self.horizon))
+        goal = pool.key_positions[r, self.member, goal_index][None]
+        time_left = (self.key_steps[goal_index] - self.t) * DT
+        position, heading, velocity = self._others()
+        observation = {
+            "motion": motion_features(self.state, goal, time_left, pool.reference[[r]], self.horizon * DT, DT, cfg),
+            "lanes": lane_features(
+                self.state,
+                pool.node_position[[r]],
+                pool.node_direction[[r]],
+                pool.node_offset[[r]],
+                pool.lane_passable[[r], :, self.t],
+                pool.lane_valid[[r]],
+                cfg,
+            ),
+            "lanes_mask": pool.lane_valid[[r]].astype(np.float32),
+            "agents": agent_features(self.state, position, heading, velocity, self.others_valid, cfg),
+            "agents_mask": self.others_valid.astype(np.float32),
+        }
+        return {key: value[0] for key, value in observation.items()}
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        pool, r, cfg = self.pool, self.record, self.reward_cfg
+        self.state = vehicle.step(self.state, np.asarray(action, np.float32)[None], self.env_cfg, DT)
+        self.t += 1
+        goal_index = np.searchsorted(self.key_steps, self.t)
+        at_key = self.key_steps[goal_index] == self.t
+        position = self.state.position
+        goal = rewards.goal_reward(position, pool.key_positions[r, self.member, goal_index][None], at_key, cfg)
+        smooth = rewards.smooth_reward(self.state.accel, self.state.angle_increment, cfg)
+        to_agents = rewards.min_distance_to_points(position, self._others()[0], self.others_valid)
+        to_road = rewards.min_distance_to_segments(
+            position, pool.boundary_start[[r]], pool.boundary_end[[r]], pool.boundary_valid[[r]]
+        )
+        collision = rewards.collision_reward(np.minimum(to_agents, to_road), cfg)
+        own = rewards.total_reward(goal, smooth, collision, cfg)
+        info = {"goal": float(goal[0]), "smooth": float(smooth[0]), "collision": float(collision[0])}
+        return self._observe(), float(own[0]), self.t >= self.horizon, False, info
+
+
+class TimedVecEnv(VecEnvWrapper):
+    """Accumulates the wall time spent inside the wrapped env's reset and step."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+
+    def reset(self) -> Any:
+        start = time.perf_counter()
+        observation = self.venv.reset()
+        self.seconds += time.perf_counter() - start
+        return observation
+
+    def step_wait(self) -> Any:
+        start = time.perf_counter()
+        result = self.venv.step_wait()
+        self.seconds += time.perf_counter() - start
+        return result
+
+
+def _pool(num_scenes: int, env_cfg: EnvConfig, rl_cfg: RLConfig) -> EpisodePool:
+    scenes = generate_scenes(SyntheticConfig(), 20, 30, DT, seed=0, count=num_scenes)
+    return build_pool(scenes, ground_truth_key_positions(scenes, rl_cfg.key_steps), env_cfg, rl_cfg)
+
+
+def _batched(pool: EpisodePool, env_cfg: EnvConfig, rl_cfg: RLConfig, num_envs: int) -> SubSceneVecEnv:
+    return SubSceneVecEnv(pool, env_cfg, RewardConfig(), rl_cfg.key_steps, DT, num_envs, seed=0)
+
+
+def _per_agent(pool: EpisodePool, env_cfg: EnvConfig, rl_cfg: RLConfig, num_envs: int) -> DummyVecEnv:
+    def make(index: int):
+        return lambda: PerAgentEnv(pool, env_cfg, RewardConfig(), rl_cfg.key_steps, seed=index)
+
+    return DummyVecEnv([make(i) for i in range(num_envs)])
+
+
+def env_agent_steps_per_s(env: VecEnv, steps: int, repeats: int) -> float:
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (steps, env.num_envs, 2)).astype(np.float32)
+    rates = []
+    for _ in range(repeats):
+        env.reset()
+        start = time.perf_counter()
+        for action in actions:
+            env.step(action)
+        rates.append(steps * env.num_envs / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def ppo_split(env: VecEnv, rl_cfg: RLConfig, seed: int) -> dict[str, float]:
+    """PPO with the Transformer policy: agent-steps/s end to end and the env / inference / update split."""
+    timed = TimedVecEnv(env)
+    model = make_model(timed, PolicyConfig(name="transformer"), rl_cfg, seed)
+    seconds = {"collect": 0.0, "update": 0.0}
+
+    def timed_call(name: str, function):
+        def call(*args, **kwargs):
+            start = time.perf_counter()
+            result = function(*args, **kwargs)
+            seconds[name] += time.perf_counter() - start
+            return result
+
+        return call
+
+    model.collect_rollouts = timed_call("collect", model.collect_rollouts)
+    model.train = timed_call("update", model.train)
+    start = time.perf_counter()
+    model.learn(rl_cfg.total_timesteps)
+    total = time.perf_counter() - start
+    return {
+        "agent_steps_per_s": model.num_timesteps / total,
+        "env_share": timed.seconds / total,
+        "inference_share": (seconds["collect"] - timed.seconds) / total,
+        "update_share": seconds["update"] / total,
+    }
+
+
+def run(quick: bool = False) -> dict:
+    torch.set_num_threads(RLConfig().num_threads)
+    env_cfg = EnvConfig()
+    rl_cfg = RLConfig(
+        total_timesteps=2048 if quick else 8192,
+        n_steps=64,
+        num_envs=16,
+        batch_size=256,
+        n_epochs=5,
+    )
+    pool = _pool(10 if quick else 40, env_cfg, rl_cfg)
+    repeats, steps = (3, 30) if quick else (5, 60)
+    results: dict[str, Any] = {"pool_groups": len(pool), "pool_agents": int(pool.num_agents.sum())}
+    for num_envs in (16, 256):
+        batched = env_agent_steps_per_s(_batched(pool, env_cfg, rl_cfg, num_envs), steps, repeats)
+        per_agent = env_agent_steps_per_s(_per_agent(pool, env_cfg, rl_cfg, num_envs), steps, repeats)
+        results[f"env_{num_envs}_slots"] = {
+            "batched_agent_steps_per_s": batched,
+            "per_agent_agent_steps_per_s": per_agent,
+            "speedup": batched / per_agent,
+        }
+    ppo_repeats = 1 if quick else 3
+    for name, make in (("batched", _batched), ("per_agent", _per_agent)):
+        runs = [ppo_split(make(pool, env_cfg, rl_cfg, rl_cfg.num_envs), rl_cfg, seed) for seed in range(ppo_repeats)]
+        results[f"ppo_{name}"] = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
+        results[f"ppo_{name}"]["repeats"] = ppo_repeats
+    results["ppo_speedup_vs_per_agent"] = (
+        results["ppo_batched"]["agent_steps_per_s"] / results["ppo_per_agent"]["agent_steps_per_s"]
+    )
+    results["ppo_speedup_vs_naive_730"] = results["ppo_batched"]["agent_steps_per_s"] / NAIVE_PPO_AGENT_STEPS_PER_S
+    results["ppo_config"] = {
+        "num_envs": rl_cfg.num_envs,
+        "n_steps": rl_cfg.n_steps,
+        "batch_size": rl_cfg.batch_size,
+        "n_epochs": rl_cfg.n_epochs,
+        "total_timesteps": rl_cfg.total_timesteps,
+        "threads": torch.get_num_threads(),
+    }
+    return results
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true")
+    print(json.dumps(run(quick=parser.parse_args().quick), indent=2))

@@ -1,0 +1,342 @@
+"""One batched multi-agent environment for SB3: every slot is one agent of one simulated group.
+
+All groups step together under the shared policy, vectorised with numpy over all slots. Groups are
+packed into the `num_envs` slots back to back (the last one cut to fit), so no slot is padding.
+Episodes run from the last observed step to the last key step and are synchronous over slots, so
+the auto-reset samples a fresh packing from the pool for every slot at once. Each agent heads for
+its key positions in order; the goal switches to the next one after each key step.
+
+Observation (gymnasium Dict, everything in the agent's frame and divided by fixed scales):
+  motion      (v, a_long, δ, yaw rate, s_goal, d_goal, time left to the goal, cos θ, sin θ, x, y), with
+              θ, x, y relative to the sub-scene frame (its first agent at the current step);
+  lanes       [lane, node] (x, y, traffic direction, left/right boundary offset, passable), + lanes_mask
+              (one flag per lane: a lane's nodes are all real or all padding);
+  agents      the other agents of the group (x, y, cos Δθ, sin Δθ, Δvx, Δvy), + agents_mask.
+Padded entries are zero and masked.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv
+
+from hybrid.rl import reward as rewards
+from hybrid.rl import vehicle
+from hybrid.rl.config import EnvConfig, RewardConfig
+from hybrid.rl.pool import EpisodePool
+
+MOTION_FEATURES = 11
+LANE_FEATURES = 7
+AGENT_FEATURES = 6
+REWARD_TERMS = ("goal", "smooth", "collision")
+_LANE_WIDTH = 4.0  # m, scale of the lane-boundary offsets in the observation
+
+
+def observation_space(cfg: EnvConfig) -> gym.spaces.Dict:
+    def box(*shape: int) -> gym.spaces.Box:
+        return gym.spaces.Box(-np.inf, np.inf, shape, np.float32)
+
+    def mask(count: int) -> gym.spaces.Box:
+        return gym.spaces.Box(0.0, 1.0, (count,), np.float32)
+
+    return gym.spaces.Dict(
+        {
+            "motion": box(MOTION_FEATURES),
+            "lanes": box(cfg.max_lanes, cfg.points_per_lane, LANE_FEATURES),
+            "lanes_mask": mask(cfg.max_lanes),
+            "agents": box(cfg.max_agents, AGENT_FEATURES),
+            "agents_mask": mask(cfg.max_agents),
+        }
+    )
+
+
+def action_space() -> gym.spaces.Box:
+    return gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+
+def _to_frame(vectors: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """Rotate world vectors [S, ..., 2] into frames of heading (cos, sin) [S]."""
+    shape = (-1,) + (1,) * (vectors.ndim - 2)
+    cos, sin = cos.reshape(shape), sin.reshape(shape)
+    x, y = vectors[..., 0], vectors[..., 1]
+    return np.stack([cos * x + sin * y, -sin * x + cos * y], axis=-1)
+
+
+def lane_features(
+    state: vehicle.VehicleState,
+    node_position: np.ndarray,
+    node_direction: np.ndarray,
+    node_offset: np.ndarray,
+    lane_passable: np.ndarray,
+    lane_valid: np.ndarray,
+    cfg: EnvConfig,
+) -> np.ndarray:
+    """[S, Lm, P, LANE_FEATURES] lane nodes in each agent's frame; `lane_passable` is [S, Lm] at this step."""
+    cos, sin = np.cos(state.heading)[:, None, None], np.sin(state.heading)[:, None, None]
+    dx = node_position[..., 0] - state.position[:, None, None, 0]
+    dy = node_position[..., 1] - state.position[:, None, None, 1]
+    ux, uy = node_direction[..., 0], node_direction[..., 1]
+    features = np.empty((*node_position.shape[:-1], LANE_FEATURES), np.float32)
+    features[..., 0] = (cos * dx + sin * dy) / cfg.position_scale
+    features[..., 1] = (cos * dy - sin * dx) / cfg.position_scale
+    features[..., 2] = cos * ux + sin * uy
+    features[..., 3] = cos * uy - sin * ux
+    features[..., 4:6] = node_offset / _LANE_WIDTH
+    features[..., 6] = lane_passable[..., None]
+    features *= lane_valid[..., None, None]
+    return features
+
+
+def agent_features(
+    state: vehicle.VehicleState,
+    other_position: np.ndarray,
+    other_heading: np.ndarray,
+    other_velocity: np.ndarray,
+    other_valid: np.ndarray,
+    cfg: EnvConfig,
+) -> np.ndarray:
+    """[S, A, AGENT_FEATURES] the other agents' states relative to each agent."""
+    cos, sin = np.cos(state.heading), np.sin(state.heading)
+    local = _to_frame(other_position - state.position[:, None], cos, sin) / cfg.position_scale
+    turn = other_heading - state.heading[:, None]
+    velocity = _to_frame(other_velocity - state.velocity[:, None], cos, sin) / cfg.max_speed
+    features = np.concatenate([local, np.cos(turn)[..., None], np.sin(turn)[..., None], velocity], axis=-1)
+    return (features * other_valid[..., None]).astype(np.float32)
+
+
+def motion_features(
+    state: vehicle.VehicleState,
+    goal: np.ndarray,
+    time_left: float,
+    reference: np.ndarray,
+    horizon_time: float,
+    dt: float,
+    cfg: EnvConfig,
+) -> np.ndarray:
+    """[S, MOTION_FEATURES] the agent's own motion state and its current goal (see the module docstring)."""
+    cos, sin = np.cos(state.heading), np.sin(state.heading)
+    goal_local = _to_frame(goal - state.position, cos, sin) / cfg.position_scale
+    ref_cos, ref_sin = np.cos(reference[:, 2]), np.sin(reference[:, 2])
+    position = _to_frame(state.position - reference[:, :2], ref_cos, ref_sin) / cfg.position_scale
+    heading = state.heading - reference[:, 2]
+    count = state.speed.shape[0]
+    return np.concatenate(
+        [
+            np.stack(
+                [
+                    state.speed / cfg.max_speed,
+                    state.accel * dt / cfg.max_speed_increment,
+                    state.steer / cfg.max_steer,
+                    state.yaw_rate,
+                ],
+                axis=-1,
+            ),
+            goal_local,
+            np.full((count, 1), time_left / horizon_time),
+            np.cos(heading)[:, None],
+            np.sin(heading)[:, None],
+            position,
+        ],
+        axis=-1,
+    ).astype(np.float32)
+
+
+class SubSceneVecEnv(VecEnv):
+    """SB3 VecEnv over `num_envs` agent slots packed with groups of an `EpisodePool`.
+
+    `shuffle=True` (training) draws a random packing at every reset; `shuffle=False` (rollouts) lays
+    the pool out in order and needs `num_envs` = the pool's agent count, so every agent is simulated
+    exactly once per episode. After each step `last_positions` [S, 2], `last_velocities` [S, 2] and
+    `last_terms` [S, 3] (goal, smooth, collision, before weighting) hold what happened, before any auto-reset.
+    """
+
+    render_mode = None
+
+    def __init__(
+        self,
+        pool: EpisodePool,
+        env_cfg: EnvConfig,
+        reward_cfg: RewardConfig,
+        key_steps: list[int],
+        dt: float,
+        num_envs: int,
+        seed: int,
+        shuffle: bool = True,
+    ) -> None:
+        total = int(pool.num_agents.sum())
+        if not shuffle and num_envs != total:
+            raise ValueError(f"an in-order env needs num_envs = {total} (the pool's agents), got {num_envs}")
+        if pool.key_positions.shape[1] != env_cfg.max_agents or pool.node_position.shape[1:3] != (
+            env_cfg.max_lanes,
+            env_cfg.points_per_lane,
+        ):
+            raise ValueError("the pool was built with another env config (max_agents, max_lanes or points_per_lane)")
+        self.pool, self.env_cfg, self.reward_cfg, self.dt, self.shuffle = pool, env_cfg, reward_cfg, dt, shuffle
+        self.key_steps = np.asarray(key_steps, np.int64)
+        self.horizon = int(self.key_steps.max())
+        if pool.lane_passable.shape[-1] != self.horizon + 1:
+            raise ValueError(f"the pool covers {pool.lane_passable.shape[-1] - 1} steps, key_steps need {self.horizon}")
+        step = np.arange(1, self.horizon + 1)
+        self.goal_of_step = np.searchsorted(self.key_steps, step)  # [H] goal index for episode step 1..H
+        self.is_key_step = np.isin(step, self.key_steps)
+        self._rng = np.random.default_rng(seed)
+        self._actions = np.zeros((num_envs, 2), np.float32)
+        super().__init__(num_envs, observation_space(env_cfg), action_space())
+
+    # --- layout ---------------------------------------------------------------------------------
+
+    def _pack(self) -> None:
+        """Assign groups to slots: back to back, the last group cut to the slots left."""
+        num_slots, sizes = self.num_envs, self.pool.num_agents
+        if self.shuffle:
+            repeats = -(-num_slots // int(sizes.sum()))
+            order = np.concatenate([self._rng.permutation(len(sizes)) for _ in range(repeats)])
+        else:
+            order = np.arange(len(sizes))
+        start = np.cumsum(sizes[order]) - sizes[order]
+        order, start = order[start < num_slots], start[start < num_slots]
+        count = np.minimum(sizes[order], num_slots - start)
+        self.slot_group = np.repeat(np.arange(len(order)), count)  # [S] packed group of each slot
+        self.slot_member = np.arange(num_slots) - np.repeat(start, count)  # [S] member index in its group
+        self.slot_pool = order[self.slot_group]  # [S] pool record of each slot
+        self.num_groups = len(order)
+        group_slots = np.full((self.num_groups, self.env_cfg.max_agents), -1)
+        group_slots[self.slot_group, self.slot_member] = np.arange(num_slots)
+        neighbors = group_slots[self.slot_group]  # [S, A]
+        self.neighbor_valid = (neighbors >= 0) & (neighbors != np.arange(num_slots)[:, None])
+        self.neighbors = np.maximum(neighbors, 0)
+
+        pool, record, member = self.pool, self.slot_pool, self.slot_member
+        self.keys = pool.key_positions[record, member]  # [S, n_key, 2]
+        self.reference = pool.reference[record]
+        self.node_position = pool.node_position[record]
+        self.node_direction = pool.node_direction[record]
+        self.node_offset = pool.node_offset[record]
+        self.lane_passable = pool.lane_passable[record]
+        self.lane_valid = pool.lane_valid[record]
+        self.boundary_start = pool.boundary_start[record]
+        self.boundary_end = pool.boundary_end[record]
+        self.boundary_valid = pool.boundary_valid[record]
+        self.state = vehicle.initial_state(
+            pool.start_position[record, member],
+            pool.start_heading[record, member],
+            pool.start_velocity[record, member],
+            pool.start_yaw_rate[record, member],
+            self.env_cfg,
+        )
+        self.t = 0
+        self.episode_terms = np.zeros((num_slots, len(REWARD_TERMS)), np.float64)
+        self.episode_return = np.zeros(num_slots, np.float64)
+        self.episode_start = time.perf_counter()
+
+    # --- observation and reward -----------------------------------------------------------------
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        state, cfg = self.state, self.env_cfg
+        goal_index = self.goal_of_step[min(self.t, self.horizon - 1)]
+        goal = self.keys[:, goal_index]
+        time_left = (self.key_steps[goal_index] - self.t) * self.dt
+        horizon_time = self.horizon * self.dt
+        lanes = lane_features(
+            state,
+            self.node_position,
+            self.node_direction,
+            self.node_offset,
+            self.lane_passable[:, :, self.t],
+            self.lane_valid,
+            cfg,
+        )
+        agents = agent_features(
+            state,
+            state.position[self.neighbors],
+            state.heading[self.neighbors],
+            state.velocity[self.neighbors],
+            self.neighbor_valid,
+            cfg,
+        )
+        return {
+            "motion": motion_features(state, goal, time_left, self.reference, horizon_time, self.dt, cfg),
+            "lanes": lanes,
+            "lanes_mask": self.lane_valid.astype(np.float32),
+            "agents": agents,
+            "agents_mask": self.neighbor_valid.astype(np.float32),
+        }
+
+    def _reward_terms(self) -> np.ndarray:
+        """[S, 3] goal, smooth and collision terms of the step that just ended (episode step `self.t`)."""
+        state = self.state
+        goal_index = self.goal_of_step[self.t - 1]
+        goal = rewards.goal_reward(
+            state.position, self.keys[:, goal_index], self.is_key_step[self.t - 1], self.reward_cfg
+        )
+        smooth = rewards.smooth_reward(state.accel, state.angle_increment, self.reward_cfg)
+        to_agents = rewards.min_distance_to_points(state.position, state.position[self.neighbors], self.neighbor_valid)
+        to_road = rewards.min_distance_to_segments(
+            state.position, self.boundary_start, self.boundary_end, self.boundary_valid
+        )
+        collision = rewards.collision_reward(np.minimum(to_agents, to_road), self.reward_cfg)
+        return np.stack([goal, smooth, collision], axis=-1)
+
+    # --- VecEnv API -----------------------------------------------------------------------------
+
+    def reset(self) -> dict[str, np.ndarray]:
+        if self._seeds[0] is not None:
+            self._rng = np.random.default_rng(self._seeds[0])
+        self._reset_seeds()
+        self._pack()
+        return self._observe()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, np.float32).reshape(self.num_envs, 2)
+
+    def step_wait(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        self.state = vehicle.step(self.state, self._actions, self.env_cfg, self.dt)
+        self.t += 1
+        terms = self._reward_terms()
+        own = rewards.total_reward(terms[:, 0], terms[:, 1], terms[:, 2], self.reward_cfg)
+        reward = rewards.team_reward(own, self.slot_group, self.num_groups, self.reward_cfg)
+        self.last_positions, self.last_velocities, self.last_terms = self.state.position, self.state.velocity, terms
+        self.episode_terms += terms
+        self.episode_return += reward
+        goal, smooth, collision = terms.T.tolist()
+        infos = [{"goal": g, "smooth": s, "collision": c} for g, s, c in zip(goal, smooth, collision, strict=True)]
+        done = self.t >= self.horizon
+        if done:
+            self._finish_episode(infos)
+        return self._observe(), reward, np.full(self.num_envs, done), infos
+
+    def _finish_episode(self, infos: list[dict[str, Any]]) -> None:
+        """Attach the terminal observation and Monitor-style episode stats, then auto-reset every slot."""
+        terminal = self._observe()
+        elapsed = time.perf_counter() - self.episode_start
+        sums = self.episode_terms.T.tolist()
+        for slot, info in enumerate(infos):
+            info["terminal_observation"] = {key: value[slot] for key, value in terminal.items()}
+            info["TimeLimit.truncated"] = False
+            info["episode"] = {
+                "r": float(self.episode_return[slot]),
+                "l": self.horizon,
+                "t": elapsed,
+                **{name: sums[i][slot] for i, name in enumerate(REWARD_TERMS)},
+            }
+        self._pack()
+
+    def close(self) -> None:
+        return None
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
+        method = getattr(self, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: Any = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]

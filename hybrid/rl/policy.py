@@ -1,0 +1,108 @@
+"""Policies for SB3's MultiInputPolicy: vanilla (flattened MLP) and the paper's Transformer extractor.
+
+The Transformer extractor embeds the motion state M_i, every lane node N_p and every other agent with
+pointwise linear layers (1×1 convolutions), encodes the context (lanes + agents) with a Transformer
+encoder, and decodes it with the motion embedding as the query (Q = M_i, K/V = context). With
+`lane_tokens=lane` (default) the node embeddings of each lane are max-pooled into one lane token
+(VectorNet-style), which cuts the context from Lm·P to Lm tokens and the attention cost ~P²-fold;
+`lane_tokens=node` keeps one token per node, as literally described in the paper.
+Padded lane nodes and agents are removed with key-padding masks; one learned, never-masked "empty"
+context token keeps attention defined when a sub-scene has no lanes and no other agents.
+SB3's MlpExtractor (`net_arch`) then puts the actor and critic heads on top.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
+from torch import nn
+
+from hybrid.rl.config import PolicyConfig
+
+
+def _pointwise(in_features: int, dim: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(in_features, dim), nn.ReLU(), nn.Linear(dim, dim))
+
+
+class SubSceneTransformer(BaseFeaturesExtractor):
+    """Cross-attention from the agent's motion state to its sub-scene context; output [B, dim]."""
+
+    def __init__(
+        self,
+        observation_space: gym.spaces.Dict,
+        dim: int = 64,
+        num_heads: int = 4,
+        num_encoder_layers: int = 2,
+        num_decoder_layers: int = 2,
+        feedforward_dim: int = 128,
+        lane_tokens: str = "lane",
+    ) -> None:
+        super().__init__(observation_space, features_dim=dim)
+        spaces = observation_space.spaces
+        self.motion_embed = _pointwise(spaces["motion"].shape[-1], dim)
+        self.pool_lanes = lane_tokens == "lane"
+        self.node_embed = nn.Sequential(nn.Linear(spaces["lanes"].shape[-1], dim), nn.ReLU())
+        self.lane_embed = nn.Linear(dim, dim)
+        self.agent_embed = _pointwise(spaces["agents"].shape[-1], dim)
+        self.context_type = nn.Parameter(torch.zeros(3, dim))  # empty token, lane node, agent
+        nn.init.normal_(self.context_type, std=0.02)
+
+        def layer(kind: type[nn.Module]) -> nn.Module:
+            return kind(dim, num_heads, feedforward_dim, dropout=0.0, batch_first=True, norm_first=True)
+
+        self.encoder = (
+            nn.TransformerEncoder(layer(nn.TransformerEncoderLayer), num_encoder_layers, enable_nested_tensor=False)
+            if num_encoder_layers > 0
+            else None
+        )
+        self.decoder = nn.TransformerDecoder(layer(nn.TransformerDecoderLayer), num_decoder_layers)
+        self.norm = nn.LayerNorm(dim)
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        motion = self.motion_embed(observations["motion"]).unsqueeze(1)  # [B, 1, d]
+        nodes = self.node_embed(observations["lanes"])  # [B, Lm, P, d]
+        lane_padding = observations["lanes_mask"] < 0.5  # [B, Lm]
+        if self.pool_lanes:
+            lanes = self.lane_embed(nodes.max(dim=2).values)
+        else:
+            lanes = self.lane_embed(nodes.flatten(1, 2))
+            lane_padding = lane_padding.repeat_interleave(nodes.shape[2], dim=1)
+        lanes = lanes + self.context_type[1]
+        agents = self.agent_embed(observations["agents"]) + self.context_type[2]
+        batch = motion.shape[0]
+        empty = self.context_type[0].expand(batch, 1, -1)
+        context = torch.cat([empty, lanes, agents], dim=1)
+        padding = torch.cat(
+            [
+                torch.zeros(batch, 1, dtype=torch.bool, device=motion.device),
+                lane_padding,
+                observations["agents_mask"] < 0.5,
+            ],
+            dim=1,
+        )
+        if self.encoder is not None:
+            context = self.encoder(context, src_key_padding_mask=padding)
+        decoded = self.decoder(motion, context, memory_key_padding_mask=padding)
+        return self.norm(decoded[:, 0])
+
+
+def policy_kwargs(cfg: PolicyConfig) -> dict[str, Any]:
+    """Keyword arguments of SB3's MultiInputPolicy for `policy.name` (mlp: flatten every key and concatenate)."""
+    net_arch = {"pi": list(cfg.net_arch), "vf": list(cfg.net_arch)}
+    if cfg.name == "mlp":
+        return {"features_extractor_class": CombinedExtractor, "net_arch": net_arch}
+    return {
+        "features_extractor_class": SubSceneTransformer,
+        "features_extractor_kwargs": {
+            "dim": cfg.dim,
+            "num_heads": cfg.num_heads,
+            "num_encoder_layers": cfg.num_encoder_layers,
+            "num_decoder_layers": cfg.num_decoder_layers,
+            "feedforward_dim": cfg.feedforward_dim,
+            "lane_tokens": cfg.lane_tokens,
+        },
+        "net_arch": net_arch,
+    }

@@ -1,0 +1,65 @@
+"""The paper's scene-compatibility-aware reward (Eq. 5), term by term, over flat arrays of slots.
+
+R_total = w1·R_goal + w2·R_smooth + w3·R_collision, then mixed α·own + (1−α)·sub-scene mean.
+R_smooth as printed in the paper, −N(a; 0, σ), is largest in magnitude for a zero action and so
+rewards large actions; `smooth_form=penalty` (the default) uses −(1 − exp(−a²/2σ²)) instead, which
+grows with |a| and stays in [−1, 0]. `smooth_form=literal` keeps the printed form.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hybrid.rl.config import RewardConfig
+
+
+def goal_reward(
+    position: np.ndarray, goal: np.ndarray, at_key_step: np.ndarray | bool, cfg: RewardConfig
+) -> np.ndarray:
+    """Heat of the current position in a Gaussian map around the goal (peak 1), boosted at the key step."""
+    squared = np.sum((position - goal) ** 2, axis=-1)
+    heat = np.exp(-squared / (2 * cfg.goal_sigma**2))
+    return np.where(at_key_step, cfg.key_step_bonus * heat, heat).astype(np.float32)
+
+
+def _gaussian(value: np.ndarray, sigma: float) -> np.ndarray:
+    return np.exp(-(value**2) / (2 * sigma**2))
+
+
+def smooth_reward(accel: np.ndarray, angle_increment: np.ndarray, cfg: RewardConfig) -> np.ndarray:
+    """Mean of the acceleration and front-wheel-angle-increment terms, each in [−1, 0]."""
+    accel_heat = _gaussian(accel, cfg.smooth_sigma_accel)
+    steer_heat = _gaussian(angle_increment, cfg.smooth_sigma_steer)
+    if cfg.smooth_form == "literal":
+        return (-0.5 * (accel_heat + steer_heat)).astype(np.float32)
+    return (-0.5 * ((1 - accel_heat) + (1 - steer_heat))).astype(np.float32)
+
+
+def min_distance_to_points(points: np.ndarray, others: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Distance from each of `S` points to the nearest valid one of its `A` others ([S, A, 2]); inf if none."""
+    dx, dy = others[..., 0] - points[:, None, 0], others[..., 1] - points[:, None, 1]
+    return np.sqrt(np.where(valid, dx * dx + dy * dy, np.inf).min(axis=-1, initial=np.inf))
+
+
+def min_distance_to_segments(points: np.ndarray, start: np.ndarray, end: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Distance from each of `S` points to the nearest valid one of its `B` segments ([S, B, 2]); inf if none."""
+    ex, ey = end[..., 0] - start[..., 0], end[..., 1] - start[..., 1]
+    dx, dy = points[:, None, 0] - start[..., 0], points[:, None, 1] - start[..., 1]
+    fraction = np.clip((dx * ex + dy * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0, 1.0)
+    nx, ny = dx - fraction * ex, dy - fraction * ey
+    return np.sqrt(np.where(valid, nx * nx + ny * ny, np.inf).min(axis=-1, initial=np.inf))
+
+
+def collision_reward(min_distance: np.ndarray, cfg: RewardConfig) -> np.ndarray:
+    return np.where(min_distance < cfg.d_collision, -1.0, 0.0).astype(np.float32)
+
+
+def total_reward(goal: np.ndarray, smooth: np.ndarray, collision: np.ndarray, cfg: RewardConfig) -> np.ndarray:
+    return (cfg.w_goal * goal + cfg.w_smooth * smooth + cfg.w_collision * collision).astype(np.float32)
+
+
+def team_reward(own: np.ndarray, group: np.ndarray, num_groups: int, cfg: RewardConfig) -> np.ndarray:
+    """α·own + (1−α)·mean of `own` over the slot's group (`group[s]` in [0, num_groups))."""
+    count = np.bincount(group, minlength=num_groups)
+    mean = np.bincount(group, weights=own, minlength=num_groups) / np.maximum(count, 1)
+    return (cfg.alpha * own + (1 - cfg.alpha) * mean[group]).astype(np.float32)

@@ -1,0 +1,147 @@
+"""Deterministic policy rollouts: one simulation per key-position mode gives K trajectories per agent.
+
+For mode k every agent of a scene heads for its mode-k key positions, and the agents of a group are
+simulated together (so the modes are joint over a group). Beyond the last key step, trajectories are
+continued at the final velocity up to the scene's `num_future` steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.policies import BasePolicy, MultiInputActorCriticPolicy
+
+from hybrid.data.scene import Scene
+from hybrid.eval.prediction import KeyPositions, Prediction
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv, action_space, observation_space
+from hybrid.rl.policy import policy_kwargs
+from hybrid.rl.pool import build_pool
+from hybrid.rl.ppo import scene_dt
+
+_POLICY_CHUNK = 2048  # slots per policy forward, bounds the attention temporaries
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """What the rollout simulated, row-aligned with the `KeyPositions` it was given."""
+
+    trajectories: np.ndarray  # [N, K, F, 2] world frame
+    positions: np.ndarray  # [N, K, H, 2] simulated position after each episode step
+    reward_terms: np.ndarray  # [N, K, H, 3] goal, smooth, collision (unweighted) per step
+    group: np.ndarray  # [N, K] int64 id of the simulated group (sub-scene partition) the agent was in
+    probabilities: np.ndarray  # [N, K]
+    scene_index: np.ndarray  # [N]
+    agent_index: np.ndarray  # [N]
+
+    reward_names: ClassVar[tuple[str, ...]] = REWARD_TERMS
+
+    def prediction(self) -> Prediction:
+        return Prediction(
+            trajectories=self.trajectories.astype(np.float32),
+            probabilities=self.probabilities.astype(np.float32),
+            scene_index=self.scene_index.astype(np.int64),
+            agent_index=self.agent_index.astype(np.int64),
+        )
+
+
+class RLPredictor:
+    """Drives every predicted agent through its key positions with a PPO policy (trained or not)."""
+
+    def __init__(
+        self,
+        model_path: Path | str | None,
+        policy_cfg: PolicyConfig,
+        env_cfg: EnvConfig,
+        reward_cfg: RewardConfig,
+        rl_cfg: RLConfig,
+        seed: int = 0,
+    ) -> None:
+        self.env_cfg, self.reward_cfg, self.rl_cfg = env_cfg, reward_cfg, rl_cfg
+        torch.set_num_threads(rl_cfg.num_threads)
+        kind = f"rl_{policy_cfg.name}{'_kin' if env_cfg.kinematics else ''}"
+        if model_path is None:
+            torch.manual_seed(seed)
+            self.policy: BasePolicy = MultiInputActorCriticPolicy(
+                observation_space(env_cfg),
+                action_space(),
+                lambda _: rl_cfg.learning_rate,
+                **policy_kwargs(policy_cfg),
+            )
+            self.name = f"{kind}_untrained"
+        else:
+            self.policy = PPO.load(str(model_path), device="cpu").policy
+            self.name = kind
+        self.policy.set_training_mode(False)
+
+    @classmethod
+    def untrained(
+        cls,
+        policy_cfg: PolicyConfig,
+        env_cfg: EnvConfig,
+        reward_cfg: RewardConfig,
+        rl_cfg: RLConfig,
+        seed: int = 0,
+    ) -> RLPredictor:
+        """The randomly initialised policy, for the "beats its own initialisation" check."""
+        return cls(None, policy_cfg, env_cfg, reward_cfg, rl_cfg, seed)
+
+    def predict(self, scenes: list[Scene], key_positions: KeyPositions) -> Prediction:
+        return self.rollout(scenes, key_positions).prediction()
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """Deterministic actions [S, 2] for an observation batch, in chunks."""
+        count = observation["motion"].shape[0]
+        actions = np.empty((count, 2), np.float32)
+        with torch.inference_mode():
+            for lo in range(0, count, _POLICY_CHUNK):
+                chunk = {key: torch.as_tensor(value[lo : lo + _POLICY_CHUNK]) for key, value in observation.items()}
+                actions[lo : lo + _POLICY_CHUNK] = self.policy._predict(chunk, deterministic=True).numpy()
+        return np.clip(actions, -1.0, 1.0)
+
+    def rollout(self, scenes: list[Scene], key_positions: KeyPositions) -> RolloutResult:
+        futures = {scene.num_future for scene in scenes}
+        if len(futures) != 1:
+            raise ValueError(f"scenes mix horizons num_future = {sorted(futures)}; a Prediction needs one")
+        num_future, dt = futures.pop(), scene_dt(scenes)
+        count, num_modes = key_positions.calibrated.shape[:2]
+        horizon = int(np.max(self.rl_cfg.key_steps))
+        positions = np.full((count, num_modes, horizon, 2), np.nan, np.float32)
+        terms = np.zeros((count, num_modes, horizon, len(REWARD_TERMS)), np.float32)
+        velocity = np.zeros((count, num_modes, 2), np.float32)
+        group = np.full((count, num_modes), -1, np.int64)
+        next_group = 0
+        for mode in range(num_modes):
+            pool = build_pool(scenes, key_positions, self.env_cfg, self.rl_cfg, modes=[mode])
+            num_slots = int(pool.num_agents.sum())
+            env = SubSceneVecEnv(
+                pool, self.env_cfg, self.reward_cfg, self.rl_cfg.key_steps, dt, num_slots, seed=0, shuffle=False
+            )
+            observation = env.reset()
+            rows = pool.rows[env.slot_pool, env.slot_member]
+            group[rows, mode] = next_group + env.slot_group
+            next_group += env.num_groups
+            for step in range(horizon):
+                observation, _, _, _ = env.step(self.act(observation))
+                positions[rows, mode, step] = env.last_positions
+                terms[rows, mode, step] = env.last_terms
+            velocity[rows, mode] = env.last_velocities
+        if np.isnan(positions).any():
+            raise ValueError("some key-position rows were not simulated (their scene index is out of range)")
+        extra = np.arange(1, num_future - horizon + 1, dtype=np.float32) * dt
+        continued = positions[:, :, -1:] + extra[None, None, :, None] * velocity[:, :, None]
+        trajectories = np.concatenate([positions, continued], axis=2)[:, :, :num_future]
+        return RolloutResult(
+            trajectories=trajectories,
+            positions=positions,
+            reward_terms=terms,
+            group=group,
+            probabilities=key_positions.probabilities,
+            scene_index=key_positions.scene_index,
+            agent_index=key_positions.agent_index,
+        )

@@ -1,0 +1,115 @@
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import VecCheckNan
+
+from hybrid.rl.config import EnvConfig, RewardConfig, RLConfig
+from hybrid.rl.env import SubSceneVecEnv
+from hybrid.rl.pool import build_pool
+from hybrid.rl.subscene import ground_truth_key_positions
+from tests.rl.scenes import DT, make_scene, road_lanes, road_scene
+
+RL = RLConfig()
+ENV = EnvConfig()
+REWARD = RewardConfig()
+
+
+def _env(scenes, num_envs=None, shuffle=False, env_cfg=ENV, seed=0):
+    keys = ground_truth_key_positions(scenes, RL.key_steps)
+    pool = build_pool(scenes, keys, env_cfg, RL)
+    count = int(pool.num_agents.sum()) if num_envs is None else num_envs
+    return SubSceneVecEnv(pool, env_cfg, REWARD, RL.key_steps, DT, count, seed=seed, shuffle=shuffle)
+
+
+def _in_space(env, observation, slot):
+    return env.observation_space.contains({key: value[slot] for key, value in observation.items()})
+
+
+def test_vec_env_contract_reset_step_and_auto_reset():
+    env = VecCheckNan(_env([road_scene()], num_envs=12, shuffle=True), raise_exception=True)
+    observation = env.reset()
+    assert all(value.shape[0] == 12 for value in observation.values())
+    assert all(_in_space(env, observation, slot) for slot in range(12))
+    horizon = max(RL.key_steps)
+    rng = np.random.default_rng(0)
+    for step in range(1, horizon + 1):
+        observation, reward, done, infos = env.step(rng.uniform(-1, 1, (12, 2)).astype(np.float32))
+        assert reward.shape == (12,) and reward.dtype == np.float32 and done.shape == (12,)
+        assert len(infos) == 12 and set(infos[0]) >= {"goal", "smooth", "collision"}
+        assert done.all() == (step == horizon) and done.any() == (step == horizon)
+    terminal = infos[0]["terminal_observation"]
+    assert env.observation_space.contains(terminal)
+    assert {"r", "l", "goal", "smooth", "collision"} <= set(infos[0]["episode"])
+    assert infos[0]["episode"]["l"] == horizon
+    # after the auto-reset every slot is back at the start: time left = first key step
+    start_time = RL.key_steps[0] / horizon
+    np.testing.assert_allclose(observation["motion"][:, 6], start_time, rtol=1e-6)
+    np.testing.assert_allclose(terminal["motion"][6], 0.0, atol=1e-6)
+    assert env.render_mode is None and env.get_attr("render_mode") == [None] * 12
+
+
+def test_seeded_packing_is_reproducible_and_fills_every_slot():
+    first, second = _env([road_scene()], 10, True, seed=7), _env([road_scene()], 10, True, seed=7)
+    np.testing.assert_array_equal(first.reset()["motion"], second.reset()["motion"])
+    assert len(first.slot_group) == 10 and (first.pool.num_agents[first.slot_pool] > first.slot_member).all()
+
+
+def test_padding_is_zero_and_masked():
+    env = _env([road_scene()])
+    observation = env.reset()
+    lanes_mask, agents_mask = observation["lanes_mask"] > 0.5, observation["agents_mask"] > 0.5
+    assert not observation["lanes"][~lanes_mask].any() and not observation["agents"][~agents_mask].any()
+    sizes = env.pool.num_agents[env.slot_pool]
+    np.testing.assert_array_equal(agents_mask.sum(axis=1), sizes - 1)  # every other member, never itself
+
+
+def test_other_groups_never_influence_a_groups_observations_or_rewards():
+    scene = road_scene()
+    other = make_scene(np.array([[20.0, 0.5], [22.0, 0.5]]), np.array([[5.0, 0.0], [5.0, 0.0]]), road_lanes(), "b")
+    alone, together = _env([scene]), _env([scene, other])
+    count = alone.num_envs
+    actions = np.random.default_rng(1).uniform(-1, 1, (together.num_envs, 2)).astype(np.float32)
+    observed_alone, observed_together = alone.reset(), together.reset()
+    for _ in range(5):
+        for key in observed_alone:
+            np.testing.assert_allclose(observed_alone[key], observed_together[key][:count], atol=1e-6)
+        observed_alone, reward_alone, _, _ = alone.step(actions[:count])
+        observed_together, reward_together, _, _ = together.step(actions)
+        np.testing.assert_allclose(reward_alone, reward_together[:count], atol=1e-6)
+
+
+def test_collision_with_agents_and_road_boundary():
+    # two agents 0.5 m apart; one 0.75 m from the kerb of lane 0 (right boundary at y = -1.75)
+    start = np.array([[10.0, 0.0], [10.5, 0.0], [30.0, -1.0], [50.0, 0.0]])
+    scene = make_scene(start, np.tile([[8.0, 0.0]], (4, 1)), road_lanes())
+    env = _env([scene])
+    env.reset()
+    env.step(np.zeros((env.num_envs, 2), np.float32))
+    rows = env.pool.rows[env.slot_pool, env.slot_member]
+    collision = np.empty(4)
+    collision[rows] = env.last_terms[:, 2]
+    np.testing.assert_array_equal(collision, [-1.0, -1.0, -1.0, 0.0])
+
+
+def test_goal_switches_after_each_key_step_and_is_boosted_there():
+    scene = make_scene(np.array([[10.0, 0.0]]), np.array([[10.0, 0.0]]), road_lanes())
+    env = _env([scene])
+    env.reset()
+    goals = []
+    for _ in range(max(RL.key_steps)):
+        env.step(np.zeros((1, 2), np.float32))  # the bicycle keeps 10 m/s: exactly on the true future
+        goals.append(env.last_terms[0, 0])
+    goals = np.array(goals)
+    key_index = np.array(RL.key_steps) - 1
+    np.testing.assert_allclose(goals[key_index], REWARD.key_step_bonus, rtol=1e-4)
+    assert goals[key_index[0] + 1] < 0.01  # the next goal is 10 m away: the heat restarts low
+    assert np.all(np.diff(goals[: key_index[0]]) > 0)
+
+
+@pytest.mark.parametrize("kinematics", [True, False])
+def test_both_vehicle_models_track_the_true_future_with_zero_action(kinematics):
+    scene = make_scene(np.array([[10.0, 0.0]]), np.array([[10.0, 0.0]]), road_lanes())
+    env = _env([scene], env_cfg=EnvConfig(kinematics=kinematics))
+    env.reset()
+    for _ in range(10):
+        env.step(np.zeros((1, 2), np.float32))
+    np.testing.assert_allclose(env.last_positions[0], [20.0, 0.0], atol=1e-3)

@@ -1,0 +1,104 @@
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.env import observation_space
+from hybrid.rl.policy import SubSceneTransformer
+from hybrid.rl.ppo import train_policy
+from hybrid.rl.rollout import RLPredictor
+from hybrid.rl.subscene import ground_truth_key_positions
+from tests.rl.scenes import NUM_FUTURE, make_scene, road_scene
+
+ENV, REWARD = EnvConfig(), RewardConfig()
+TINY = RLConfig(
+    total_timesteps=256, n_steps=16, num_envs=8, batch_size=64, n_epochs=2, train_fraction=1.0, num_threads=1
+)
+
+
+def _random_observation(batch: int) -> dict[str, torch.Tensor]:
+    generator = torch.Generator().manual_seed(0)
+    space = observation_space(ENV)
+    return {key: torch.randn(batch, *box.shape, generator=generator) for key, box in space.spaces.items()}
+
+
+@pytest.mark.parametrize("lane_tokens", ["lane", "node"])
+def test_transformer_ignores_padded_context_and_survives_an_empty_one(lane_tokens):
+    torch.manual_seed(0)
+    extractor = SubSceneTransformer(observation_space(ENV), lane_tokens=lane_tokens).eval()
+    observation = _random_observation(4)
+    observation["lanes_mask"] = torch.tensor([[1.0] * 3 + [0.0] * 5] * 4)
+    observation["agents_mask"] = torch.tensor([[1.0] * 2 + [0.0] * 6] * 4)
+    observation["lanes_mask"][3], observation["agents_mask"][3] = 0.0, 0.0  # nothing around agent 3
+    garbage = {key: value.clone() for key, value in observation.items()}
+    garbage["lanes"][:, 3:] = 1e3 * torch.randn_like(garbage["lanes"][:, 3:])
+    garbage["agents"][:, 2:] = -1e3
+    garbage["lanes"][3], garbage["agents"][3] = 7.0, 7.0
+    with torch.inference_mode():
+        clean, noisy = extractor(observation), extractor(garbage)
+    assert torch.isfinite(clean).all()
+    torch.testing.assert_close(clean, noisy)
+
+
+@pytest.mark.parametrize("name", ["transformer", "mlp"])
+def test_ppo_trains_saves_and_rolls_out(tmp_path, name):
+    scenes = [road_scene()]
+    logged = []
+    policy_cfg = PolicyConfig(name=name)
+    path = train_policy(
+        scenes,
+        None,
+        policy_cfg,
+        ENV,
+        REWARD,
+        TINY,
+        seed=0,
+        out_dir=tmp_path,
+        log_metrics=lambda metrics, step: logged.append((step, metrics)),
+        progress=False,
+    )
+    assert path.exists() and path.suffix == ".zip" and not list(tmp_path.glob("*.tmp*"))
+    assert len(logged) == 2 and logged[-1][0] == 256
+    assert {
+        "rl/episode_reward",
+        "rl/episode_goal",
+        "rl/episode_collision",
+        "rl/agent_steps_per_s",
+        "rl/value_loss",
+        "rl/entropy_loss",
+    } <= set(logged[-1][1])
+
+    keys = ground_truth_key_positions(scenes, TINY.key_steps)
+    shifted = keys.calibrated + np.array([0.0, 1.0], np.float32)  # a second mode, one metre to the left
+    two_modes = dataclasses.replace(
+        keys,
+        raw=np.concatenate([keys.raw, shifted], axis=1),
+        calibrated=np.concatenate([keys.calibrated, shifted], axis=1),
+        probabilities=np.array([[0.7, 0.3]] * len(keys.agent_index), np.float32),
+    )
+    predictor = RLPredictor(path, policy_cfg, ENV, REWARD, TINY)
+    result = predictor.rollout(scenes, two_modes)
+    assert result.trajectories.shape == (5, 2, NUM_FUTURE, 2) and np.isfinite(result.trajectories).all()
+    assert result.reward_terms.shape == (5, 2, max(TINY.key_steps), 3)
+    assert (result.group[:, 0] == result.group[0, 0]).sum() == 4  # agents 0, 1, 2, 4 share a group
+    prediction = predictor.predict(scenes, two_modes)
+    np.testing.assert_allclose(prediction.probabilities, two_modes.probabilities)
+    np.testing.assert_array_equal(prediction.agent_index, keys.agent_index)
+    np.testing.assert_allclose(prediction.trajectories, result.trajectories)  # deterministic
+    assert not np.allclose(prediction.trajectories[:, 0], prediction.trajectories[:, 1])
+
+
+def test_untrained_predictor_is_seeded_and_map_free_safe():
+    scene = road_scene()
+    scene = scene.__class__(**{**scene.__dict__, "lanes": scene.lanes.empty(scene.num_steps), "drivable_area": None})
+    lonely = make_scene(np.array([[0.0, 0.0]]), np.array([[5.0, 0.0]]), None, "lonely")
+    scenes = [scene, lonely]
+    keys = ground_truth_key_positions(scenes, TINY.key_steps)
+    first = RLPredictor.untrained(PolicyConfig(), ENV, REWARD, TINY, seed=3)
+    second = RLPredictor.untrained(PolicyConfig(), ENV, REWARD, TINY, seed=3)
+    assert first.name == "rl_transformer_kin_untrained"
+    a, b = first.predict(scenes, keys), second.predict(scenes, keys)
+    assert a.trajectories.shape == (6, 1, NUM_FUTURE, 2) and np.isfinite(a.trajectories).all()
+    np.testing.assert_array_equal(a.trajectories, b.trajectories)

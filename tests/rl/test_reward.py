@@ -1,0 +1,52 @@
+import numpy as np
+import pytest
+
+from hybrid.rl import reward
+from hybrid.rl.config import RewardConfig
+
+
+def test_goal_reward_is_a_gaussian_heat_boosted_at_the_key_step():
+    cfg = RewardConfig(goal_sigma=2.0, key_step_bonus=3.0)
+    goal = np.zeros((3, 2))
+    position = np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 20.0]])
+    heat = reward.goal_reward(position, goal, False, cfg)
+    np.testing.assert_allclose(heat, [1.0, np.exp(-0.5), np.exp(-50.0)], rtol=1e-5)
+    np.testing.assert_allclose(reward.goal_reward(position, goal, True, cfg), 3.0 * heat, rtol=1e-6)
+
+
+def test_smooth_penalty_grows_with_the_action_and_literal_form_rewards_it():
+    penalty = RewardConfig(smooth_form="penalty", smooth_sigma_accel=2.0, smooth_sigma_steer=0.05)
+    literal = RewardConfig(smooth_form="literal", smooth_sigma_accel=2.0, smooth_sigma_steer=0.05)
+    accel = np.array([0.0, 1.0, 4.0, 100.0])
+    steer = np.array([0.0, 0.02, 0.1, 10.0])
+    smooth = reward.smooth_reward(accel, steer, penalty)
+    assert smooth[0] == 0.0 and smooth[-1] == pytest.approx(-1.0)
+    assert np.all(np.diff(smooth) < 0)
+    expected_one = -0.5 * ((1 - np.exp(-1 / 8)) + (1 - np.exp(-(0.02**2) / (2 * 0.05**2))))
+    assert smooth[1] == pytest.approx(expected_one, rel=1e-5)
+    printed = reward.smooth_reward(accel, steer, literal)
+    assert printed[0] == pytest.approx(-1.0) and printed[-1] == pytest.approx(0.0)
+    assert np.all(np.diff(printed) > 0)  # as printed, larger actions earn more
+    np.testing.assert_allclose(printed, -1.0 - smooth, atol=1e-6)  # the two forms mirror each other
+
+
+def test_distances_to_agents_and_segments():
+    points = np.array([[0.0, 0.0], [5.0, 1.0]])
+    others = np.array([[[3.0, 4.0], [0.5, 0.0]], [[5.0, 2.0], [5.0, 1.5]]])
+    valid = np.array([[True, False], [True, True]])
+    np.testing.assert_allclose(reward.min_distance_to_points(points, others, valid), [5.0, 0.5])
+    start = np.array([[[-1.0, 2.0], [0.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]]])
+    end = np.array([[[1.0, 2.0], [0.0, 0.0]], [[3.0, 0.0], [0.0, 0.0]]])
+    distance = reward.min_distance_to_segments(points, start, end, np.array([[True, False], [True, False]]))
+    np.testing.assert_allclose(distance, [2.0, np.hypot(2.0, 1.0)])
+    assert np.isinf(reward.min_distance_to_segments(points, start, end, np.zeros((2, 2), bool))).all()
+
+
+def test_collision_total_and_team_reward():
+    cfg = RewardConfig(d_collision=1.0, alpha=0.6)
+    np.testing.assert_array_equal(reward.collision_reward(np.array([0.5, 1.5, np.inf]), cfg), [-1.0, 0.0, 0.0])
+    total = reward.total_reward(np.array([1.0]), np.array([-0.5]), np.array([-1.0]), cfg)
+    assert total[0] == pytest.approx(0.6 - 0.05 - 0.5)
+    own = np.array([1.0, 0.0, 5.0])
+    team = reward.team_reward(own, np.array([0, 0, 1]), 2, cfg)
+    np.testing.assert_allclose(team, [0.6 + 0.4 * 0.5, 0.4 * 0.5, 5.0])
