@@ -10,6 +10,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import shutil
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -161,8 +162,9 @@ class StageRunner:
                 logger=mlflow_logger(self.tracker, run),
                 num_workers=cfg.data.num_workers,
             )
-            if best != checkpoint:
-                best.replace(checkpoint)
+            tmp = checkpoint.with_suffix(".tmp")
+            shutil.copyfile(best, tmp)
+            tmp.replace(checkpoint)
             run.log_metrics({"dl_train_seconds": time.perf_counter() - started})
         run.log_artifact(checkpoint, "dl")
         return DLPredictor.from_checkpoint(checkpoint)

@@ -4,3 +4,4 @@ gamma: 0.95
 gae_lambda: 0.97
 clip_range: 0.2
 learning_rate: 1.0e-4
+key_steps: ${model.key_steps}

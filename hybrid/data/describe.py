@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from hybrid.data.geometry import project_to_polylines
-from hybrid.data.scene import NO_LANE, Scene, TrafficLight
+from hybrid.data.scene import NO_LANE, Lanes, Scene, TrafficLight
 
 PERCENTILES = (5, 25, 50, 75, 95)
 
@@ -47,7 +47,8 @@ def _summary(scenes: list[Scene], is_interactive) -> dict:
         "agents_per_scene": {"mean": float(agents.mean()), "min": int(agents.min()), "max": int(agents.max())},
         "speed_mps": _percentiles(speed),
         "abs_curvature_per_m": _percentiles(np.abs(curvature)),
-        "multimodal_share": float(np.mean([_focal_route_count(s) > 1 for s in scenes])),
+        "multimodal_share": float(np.mean([focal_route_count(s) > 1 for s in scenes])),
+        "branch_share": float(np.mean([focal_route_count(s, lane_changes=False) > 1 for s in scenes])),
         "interaction_fraction": float(np.mean([is_interactive(s) for s in scenes])),
     }
 
@@ -68,8 +69,45 @@ def _path_curvature(scene: Scene) -> np.ndarray:
     return turn[moving] / step[moving]
 
 
-def _focal_route_count(scene: Scene) -> int:
-    """Distinct lane sequences the focal agent can follow within its true future travel distance."""
+def lane_change_targets(lanes: Lanes) -> np.ndarray:
+    """[L, 2] the (left, right) neighbour an agent on each lane can change into, or NO_LANE.
+
+    A change counts only where the neighbour runs alongside until the road leaves the map: the
+    lane, its neighbour and at least one chain of successors to the map's edge keep a neighbour
+    on that side and never enter a junction. This is the simulator's own rule (a lane change is
+    only made where the shifted route exists to its end), so approaches to a junction, lane drops
+    and on-ramps offer no lane change; on real maps it counts through roads only (conservative).
+    """
+    count = len(lanes)
+    targets = np.full((count, 2), NO_LANE, np.int64)
+    if count == 0:
+        return targets
+    successors = lanes.successors.astype(np.int64)
+    has_successor = (successors != NO_LANE).any(1)
+    safe_successors = np.where(successors == NO_LANE, count, successors)  # `count`: a lane that never persists
+    open_lane = np.append(~lanes.is_intersection, False)
+    for side, neighbour in enumerate((lanes.left_neighbor, lanes.right_neighbor)):
+        neighbour = np.append(neighbour.astype(np.int64), NO_LANE)
+        alongside = (neighbour[:count] != NO_LANE) & open_lane[:count] & open_lane[neighbour[:count]]
+        persists = alongside & ~has_successor  # fixed point over successor chains, longest chain first
+        for _ in range(count):
+            grown = alongside & (~has_successor | np.append(persists, False)[safe_successors].any(1))
+            if np.array_equal(grown, persists):
+                break
+            persists = grown
+        targets[:, side] = np.where(persists, neighbour[:count], NO_LANE)
+    return targets
+
+
+def focal_route_count(scene: Scene, lane_changes: bool = True) -> int:
+    """Distinct routes the focal agent can take within its true future travel distance.
+
+    A route is a lane sequence through the lane graph (one per successor at every branch) plus,
+    with `lane_changes`, at most one change into a neighbour from `lane_change_targets`, made on a
+    lane that the agent enters with at least `MIN_LANE_CHANGE_DISTANCE` of travel left. The
+    multi-modal share of the card counts both; its branch share counts lane-graph branches only.
+    Map-free scenes: 1.
+    """
     if not scene.has_map:
         return 1
     agents, lanes = scene.agents, scene.lanes
@@ -85,70 +123,165 @@ def _focal_route_count(scene: Scene) -> int:
     lengths = np.linalg.norm(np.diff(center, axis=1), axis=-1)
     driven = np.linalg.norm(center[lane] - projected[0, lane], axis=-1).argmin()  # nearest point on the lane
     remaining = float(lengths[lane, driven:].sum())
-    return _count_routes(lanes.successors, lengths.sum(1), lane, budget - remaining)
+    graph = _LaneGraph(lanes.successors, lengths.sum(1), lane_change_targets(lanes))
+    return graph.count(lane, budget, remaining, may_change=lane_changes)
 
 
-def _count_routes(successors: np.ndarray, lengths: np.ndarray, lane: int, budget: float) -> int:
-    if budget <= 0:
-        return 1
-    nexts = [int(s) for s in successors[lane] if s != NO_LANE]
-    if not nexts:
-        return 1
-    return sum(_count_routes(successors, lengths, n, budget - float(lengths[n])) for n in nexts)
+MIN_LANE_CHANGE_DISTANCE = 15.0  # metres of travel a one-lane change needs (heading change under ~13°)
+
+
+class _LaneGraph:
+    def __init__(self, successors: np.ndarray, lengths: np.ndarray, changes: np.ndarray) -> None:
+        self.successors = [[int(s) for s in row if s != NO_LANE] for row in successors]
+        self.lengths = lengths
+        self.changes = [[int(n) for n in row if n != NO_LANE] for row in changes]
+
+    def count(self, lane: int, to_travel: float, lane_left: float, may_change: bool) -> int:
+        """Routes from a point `lane_left` metres before the end of `lane` with `to_travel` metres to go."""
+        routes = 0
+        if may_change and to_travel >= MIN_LANE_CHANGE_DISTANCE:
+            routes += sum(self.count(n, to_travel, lane_left, may_change=False) for n in self.changes[lane])
+        beyond = to_travel - lane_left
+        if beyond <= 0 or not self.successors[lane]:
+            return routes + 1
+        return routes + sum(self.count(n, beyond, float(self.lengths[n]), may_change) for n in self.successors[lane])
+
+
+PANEL_CONTEXT_M = 80.0  # lane length shown on each side of a branch or merge node
+PANEL_MARGIN_M = 12.0
+PANEL_MIN_HALF_M = 40.0
+
+
+def panel_view(scene: Scene) -> tuple[np.ndarray, float]:
+    """Centre [2] and half side of a square view that shows what makes the map recognisable.
+
+    The view covers the junction lanes, every branch or merge node of the lane graph with
+    `PANEL_CONTEXT_M` of the lanes leading in and out of it (so an on-ramp or an off-ramp shows
+    whole), and the focal agent's track; a map without nodes (a plain road) is framed on the
+    focal agent. The view never extends past the map.
+    """
+    agents = scene.agents
+    focal = int(np.flatnonzero(agents.focal)[0])
+    points = [agents.position[focal][agents.valid[focal]].astype(np.float64)]
+    lanes = scene.lanes
+    if len(lanes):
+        center = lanes.centerline.astype(np.float64)
+        lengths = np.linalg.norm(np.diff(center, axis=1), axis=-1).sum(1)
+        successors = [[int(n) for n in row if n != NO_LANE] for row in lanes.successors]
+        predecessors = [[int(n) for n in row if n != NO_LANE] for row in lanes.predecessors]
+        points.append(center[lanes.is_intersection].reshape(-1, 2))
+        for lane in range(len(lanes)):
+            if len(successors[lane]) > 1:
+                points.extend(_walk(center, lengths, successors, successors[lane], forward=True))
+            if len(predecessors[lane]) > 1:
+                points.extend(_walk(center, lengths, predecessors, predecessors[lane], forward=False))
+        if sum(len(p) for p in points[1:]) == 0:  # a plain road: the focal agent's surroundings
+            corners = np.array([[-1.0, -1.0], [1.0, 1.0]]) * (PANEL_MIN_HALF_M + PANEL_CONTEXT_M) / 2
+            points.append(agents.position[focal, scene.current_step] + corners)
+    every = np.concatenate(points)
+    low, high = every.min(0) - PANEL_MARGIN_M, every.max(0) + PANEL_MARGIN_M
+    if len(lanes):
+        map_points = lanes.centerline.reshape(-1, 2)
+        low = np.maximum(low, map_points.min(0) - PANEL_MARGIN_M)
+        high = np.minimum(high, map_points.max(0) + PANEL_MARGIN_M)
+    return 0.5 * (low + high), max(PANEL_MIN_HALF_M, 0.5 * float((high - low).max()))
+
+
+def _walk(
+    center: np.ndarray, lengths: np.ndarray, links: list[list[int]], lanes: list[int], forward: bool
+) -> list[np.ndarray]:
+    """Centerline points of `lanes` and of their chains along `links` (successors when `forward`),
+    whole lanes up to `PANEL_CONTEXT_M`, then the first `PANEL_MARGIN_M`·3 of the next lane (a ramp's
+    mouth, say), measured from the node's side."""
+    found = []
+    num_points = center.shape[1]
+    for lane in lanes:
+        travelled, current = 0.0, lane
+        while True:
+            if travelled >= PANEL_CONTEXT_M:
+                spacing = float(lengths[current]) / (num_points - 1)
+                k = min(num_points, int(np.ceil(3 * PANEL_MARGIN_M / max(spacing, 1e-6))) + 1)
+                found.append(center[current, :k] if forward else center[current, -k:])
+                break
+            found.append(center[current])
+            travelled += float(lengths[current])
+            if len(links[current]) != 1:
+                break
+            current = links[current][0]
+    return found
 
 
 def draw_scene_panel(scenes: list[Scene], path: str | Path, count: int = 6) -> None:
-    """A PNG of `count` scenes: drivable area, lanes, observed history, future (dashed), focal agent, red lights."""
+    """A PNG of `count` scenes, each framed by `panel_view`: drivable area, lanes, observed history,
+    future (dashed), the focal agent (red, with its heading) and stop lines at red or yellow lights."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Polygon
 
     chosen = scenes[:count]
     columns = min(3, len(chosen))
     rows = int(np.ceil(len(chosen) / columns))
-    figure, axes = plt.subplots(rows, columns, figsize=(6 * columns, 6 * rows), squeeze=False)
+    figure, axes = plt.subplots(rows, columns, figsize=(5.5 * columns, 5.5 * rows + 0.5), squeeze=False)
     for ax in axes.ravel()[len(chosen) :]:
         ax.axis("off")
     for ax, scene in zip(axes.ravel(), chosen, strict=False):
         now = scene.current_step
         if scene.drivable_area is not None:
             for polygon, n in zip(scene.drivable_area.vertices, scene.drivable_area.num_vertices, strict=True):
-                ax.add_patch(Polygon(polygon[:n], closed=True, facecolor="0.88", edgecolor="none", zorder=0))
+                ax.add_patch(Polygon(polygon[:n], closed=True, facecolor="0.85", edgecolor="none", zorder=0))
         lanes = scene.lanes
         for i in range(len(lanes)):
-            ax.plot(*lanes.left_boundary[i].T, color="0.6", linewidth=0.5, zorder=1)
-            ax.plot(*lanes.right_boundary[i].T, color="0.6", linewidth=0.5, zorder=1)
-            ax.plot(*lanes.centerline[i].T, color="0.45", linewidth=0.6, linestyle=(0, (4, 4)), zorder=1)
-            if lanes.traffic_light[i, now] in (TrafficLight.RED, TrafficLight.YELLOW):
-                color = "red" if lanes.traffic_light[i, now] == TrafficLight.RED else "orange"
-                ax.plot(*lanes.centerline[i, 0], marker="s", color=color, markersize=5, zorder=2)
+            ax.plot(*lanes.left_boundary[i].T, color="0.55", linewidth=0.5, zorder=1)
+            ax.plot(*lanes.right_boundary[i].T, color="0.55", linewidth=0.5, zorder=1)
+            ax.plot(*lanes.centerline[i].T, color="0.7", linewidth=0.5, linestyle=(0, (4, 4)), zorder=1)
+        stop = np.isin(lanes.traffic_light[:, now], (TrafficLight.RED, TrafficLight.YELLOW))
+        for i in np.flatnonzero(stop):
+            color = "red" if lanes.traffic_light[i, now] == TrafficLight.RED else "orange"
+            ax.plot(*lanes.centerline[i, 0], marker="s", color=color, markersize=6, markeredgecolor="k", zorder=2)
         agents = scene.agents
-        for a in range(len(agents)):
-            focal = bool(agents.focal[a])
-            color = "tab:red" if focal else "tab:blue"
-            past = agents.valid[a, : now + 1]
-            future = agents.valid[a, now + 1 :]
-            ax.plot(*agents.position[a, : now + 1][past].T, color=color, linewidth=2.2 if focal else 1.2, zorder=3)
-            ax.plot(
-                *agents.position[a, now + 1 :][future].T,
-                color=color,
-                linewidth=1.6 if focal else 0.9,
-                linestyle="--",
-                zorder=3,
-            )
+        focal = int(np.flatnonzero(agents.focal)[0])
+        for a in [*np.flatnonzero(~agents.focal), focal]:
+            is_focal = a == focal
+            color = "tab:red" if is_focal else "tab:blue"
+            past, future = agents.valid[a, : now + 1], agents.valid[a, now + 1 :]
+            width = 2.4 if is_focal else 1.0
+            ax.plot(*agents.position[a, : now + 1][past].T, color=color, linewidth=width, zorder=3 + is_focal)
+            ax.plot(*agents.position[a, now + 1 :][future].T, color=color, linewidth=width, linestyle="--", zorder=3)
             if agents.valid[a, now]:
-                ax.plot(*agents.position[a, now], marker="o", color=color, markersize=6 if focal else 3.5, zorder=4)
-        focal_index = int(np.flatnonzero(agents.focal)[0])
-        center = agents.position[focal_index, now]
-        ax.set_xlim(center[0] - 60, center[0] + 60)
-        ax.set_ylim(center[1] - 60, center[1] + 60)
+                ax.plot(*agents.position[a, now], marker="o", color=color, markersize=8 if is_focal else 3.5, zorder=5)
+        heading = agents.heading[focal, now]
+        ax.annotate(
+            "focal",
+            xy=agents.position[focal, now],
+            xytext=agents.position[focal, now] + 9.0 * np.array([-np.sin(heading), np.cos(heading)]),
+            fontsize=8,
+            color="tab:red",
+            ha="center",
+            arrowprops={"arrowstyle": "-", "color": "tab:red", "linewidth": 0.8},
+            zorder=6,
+        )
+        center, half = panel_view(scene)
+        ax.set_xlim(center[0] - half, center[0] + half)
+        ax.set_ylim(center[1] - half, center[1] + half)
         ax.set_aspect("equal")
         flag = scene.metadata.get("interactive")
-        ax.set_title(f"{scene.city}  {scene.scene_id}" + ("" if flag is None else f"  interactive={flag}"), fontsize=9)
+        routes = focal_route_count(scene)
+        detail = f"seed {scene.metadata['seed']}" if "seed" in scene.metadata else scene.scene_id
+        detail += f"  routes={routes}" + ("" if flag is None else f"  interactive={flag}")
+        ax.set_title(f"{scene.city}: {detail}", fontsize=8.5)
         ax.tick_params(labelsize=7)
-    figure.tight_layout()
+    legend = [
+        Line2D([], [], color="tab:red", linewidth=2.4, marker="o", label="focal agent: history, now"),
+        Line2D([], [], color="tab:red", linewidth=1.6, linestyle="--", label="focal future"),
+        Line2D([], [], color="tab:blue", linewidth=1.0, marker="o", markersize=3.5, label="other agents"),
+        Line2D([], [], color="red", marker="s", linestyle="none", markeredgecolor="k", label="red light (stop line)"),
+        Line2D([], [], color="orange", marker="s", linestyle="none", markeredgecolor="k", label="yellow light"),
+    ]
+    figure.legend(handles=legend, loc="lower center", ncol=len(legend), fontsize=9, frameon=False)
+    figure.tight_layout(rect=(0, 0.04, 1, 1))
     _atomic_write(Path(path), lambda handle: figure.savefig(handle, format="png", dpi=110))
     plt.close(figure)
 
@@ -169,15 +302,15 @@ def _markdown(card: dict) -> str:
     lines = [
         "# Synthetic data card",
         "",
-        "| family | scenes | agents mean (min–max) | speed p50 (p5–p95) m/s | multi-modal | interactive |",
-        "|---|---|---|---|---|---|",
+        "| family | scenes | agents mean (min–max) | speed p50 (p5–p95) m/s | multi-modal | branch | interactive |",
+        "|---|---|---|---|---|---|---|",
     ]
     for family, row in card.items():
         a, v = row["agents_per_scene"], row["speed_mps"]
         lines.append(
             f"| {family} | {row['scenes']} | {a['mean']:.1f} ({a['min']}–{a['max']}) "
             f"| {v['p50']:.1f} ({v['p5']:.1f}–{v['p95']:.1f}) | {row['multimodal_share']:.2f} "
-            f"| {row['interaction_fraction']:.2f} |"
+            f"| {row['branch_share']:.2f} | {row['interaction_fraction']:.2f} |"
         )
     return "\n".join(lines) + "\n"
 

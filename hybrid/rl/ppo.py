@@ -22,6 +22,7 @@ from hybrid.rl.subscene import ground_truth_key_positions
 
 MetricsLogger = Callable[[dict[str, float], int], None]
 MODEL_FILE = "policy.zip"
+CHECKPOINT_FILE = "checkpoint.zip"  # the model mid-training; a rerun in the same out_dir resumes from it
 
 
 class MetricsCallback(BaseCallback):
@@ -32,10 +33,12 @@ class MetricsCallback(BaseCallback):
         self.log_metrics = log_metrics
         self.episodes: list[dict[str, float]] = []
         self.started = time.perf_counter()
+        self.first_step = 0  # a resumed model starts counting from its checkpoint
         self.pending: dict[str, float] = {}
 
     def _on_training_start(self) -> None:
         self.started = time.perf_counter()
+        self.first_step = self.num_timesteps
 
     def _on_step(self) -> bool:
         if self.locals["dones"].any():
@@ -47,7 +50,7 @@ class MetricsCallback(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         elapsed = max(time.perf_counter() - self.started, 1e-9)
-        metrics = {"rl/agent_steps_per_s": self.num_timesteps / elapsed}
+        metrics = {"rl/agent_steps_per_s": (self.num_timesteps - self.first_step) / elapsed}
         if self.episodes:
             metrics["rl/episode_reward"] = float(np.mean([e["r"] for e in self.episodes]))
             for term in REWARD_TERMS:
@@ -69,6 +72,32 @@ class MetricsCallback(BaseCallback):
         if self.log_metrics is not None:
             self.log_metrics({**self.pending, **losses}, self.num_timesteps)
         self.pending = {}
+
+
+class CheckpointCallback(BaseCallback):
+    """Saves the model every `every` rollouts, at the start of a rollout: every step counted in
+    `num_timesteps` has then been trained on, so a resumed run neither repeats nor skips an update."""
+
+    def __init__(self, path: Path, every: int) -> None:
+        super().__init__()
+        self.path = path
+        self.every = every
+        self.rollouts = 0
+
+    def _on_rollout_start(self) -> None:
+        if self.rollouts > 0 and self.rollouts % self.every == 0:
+            save_atomically(self.model, self.path)
+        self.rollouts += 1
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def save_atomically(model: PPO, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f"{path.stem}.tmp.zip")
+    model.save(temporary)
+    os.replace(temporary, path)
 
 
 def training_pool_scenes(scenes: list[Scene], fraction: float, seed: int) -> np.ndarray:
@@ -131,11 +160,17 @@ def train_policy(
     out_dir: Path,
     log_metrics: MetricsLogger | None = None,
     progress: bool = True,
+    checkpoint_every: int = 5,
 ) -> Path:
     """Train PPO on sub-scenes of `rl.train_fraction` of `scenes`; returns the saved model zip.
 
     `key_positions=None` builds the episodes from the ground-truth key positions (the paper's setting).
+    Every `checkpoint_every` rollouts the model is saved to `out_dir/checkpoint.zip`; a call that
+    finds one resumes from it (the environment's random stream restarts, so a resumed run is not
+    bit-identical to an uninterrupted one).
     """
+    if checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every = {checkpoint_every} must be at least 1 rollout")
     torch.set_num_threads(rl_cfg.num_threads)
     chosen = training_pool_scenes(scenes, rl_cfg.train_fraction, seed)
     pool_scenes = [scenes[i] for i in chosen]
@@ -145,12 +180,18 @@ def train_policy(
         pool_keys = select_scenes(key_positions, chosen)
     pool = build_pool(pool_scenes, pool_keys, env_cfg, rl_cfg)
     env = SubSceneVecEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, scene_dt(pool_scenes), rl_cfg.num_envs, seed)
-    model = make_model(env, policy_cfg, rl_cfg, seed)
-    model.learn(rl_cfg.total_timesteps, callback=MetricsCallback(log_metrics), progress_bar=progress)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    checkpoint = out_dir / CHECKPOINT_FILE
+    resumed = checkpoint.exists()
+    if resumed:  # a killed run left it: continue its timestep count and optimiser state
+        model = PPO.load(checkpoint, env=env, device="cpu")
+        remaining = max(rl_cfg.total_timesteps - model.num_timesteps, 0)
+    else:
+        model = make_model(env, policy_cfg, rl_cfg, seed)
+        remaining = rl_cfg.total_timesteps
+    callbacks = [MetricsCallback(log_metrics), CheckpointCallback(checkpoint, checkpoint_every)]
+    model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=not resumed)
     path = out_dir / MODEL_FILE
-    temporary = out_dir / f"{MODEL_FILE}.tmp.zip"
-    model.save(temporary)
-    os.replace(temporary, path)
+    save_atomically(model, path)
+    checkpoint.unlink(missing_ok=True)
     return path

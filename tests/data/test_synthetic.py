@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 
 from hybrid.data.config import SyntheticConfig
-from hybrid.data.describe import describe, draw_scene_panel, main
+from hybrid.data.describe import (
+    describe,
+    draw_scene_panel,
+    focal_route_count,
+    lane_change_targets,
+    main,
+    panel_view,
+)
 from hybrid.data.geometry import points_in_drivable_area
 from hybrid.data.scene import NO_LANE, AgentType, Scene, TrafficLight
 from hybrid.data.synthetic.generate import (
@@ -212,6 +219,53 @@ def test_long_horizon_and_interaction_fraction(default_scenes):
         interaction_fraction([])
 
 
+def test_focal_futures_are_multimodal_and_reach_real_branches(default_scenes):
+    routes = np.array([focal_route_count(s) for s in default_scenes])
+    branches = np.array([focal_route_count(s, lane_changes=False) for s in default_scenes])
+    assert (routes > 1).mean() >= 0.3
+    assert (branches > 1).mean() >= 0.2  # a choice in the lane graph, not only a lane change
+    assert (branches <= routes).all()
+    junctions = [s for s in default_scenes if s.city in ("intersection", "t_junction")]
+    assert np.mean([focal_route_count(s, lane_changes=False) > 1 for s in junctions]) >= 0.3
+
+
+def test_lane_changes_count_only_where_the_neighbour_runs_on(scenes_by_family):
+    for scene in scenes_by_family["straight"]:
+        targets = lane_change_targets(scene.lanes)
+        has_neighbour = np.stack([scene.lanes.left_neighbor, scene.lanes.right_neighbor], 1) != NO_LANE
+        np.testing.assert_array_equal(targets != NO_LANE, has_neighbour)  # a plain road: every neighbour counts
+    for scene in scenes_by_family["intersection"] + scenes_by_family["merge"]:
+        lanes = scene.lanes
+        targets = lane_change_targets(lanes)
+        feeds_junction = np.array([lanes.is_intersection[row[row >= 0]].any() for row in lanes.successors])
+        assert (targets[feeds_junction | lanes.is_intersection] == NO_LANE).all(), scene.scene_id
+    for scene in scenes_by_family["merge"]:
+        lanes = scene.lanes
+        targets = lane_change_targets(lanes)
+        merged_into = int(np.flatnonzero((lanes.predecessors >= 0).sum(1) > 1)[0])
+        taper = [int(p) for p in lanes.predecessors[merged_into] if p >= 0 and lanes.left_neighbor[p] == NO_LANE]
+        accel = [int(p) for p in lanes.predecessors[taper[0]] if p >= 0]
+        assert len(taper) == 1 and (targets[taper + accel] == NO_LANE).all(), scene.scene_id  # the on-ramp
+        assert targets[lanes.left_neighbor[accel[0]], 1] == NO_LANE  # nor from the main lane into it
+        diverging = [row[row >= 0] for row in lanes.successors if (row >= 0).sum() > 1]
+        assert len(diverging) == 1 and len(diverging[0]) == 2, scene.scene_id  # the off-ramp
+
+
+def test_panel_view_frames_the_junction_and_the_focal_agent(scenes_by_family):
+    for family in ("intersection", "t_junction", "merge", "straight"):
+        for scene in scenes_by_family[family][:3]:
+            center, half = panel_view(scene)
+            focal = scene.agents.focal
+            shown = [
+                scene.agents.position[focal, scene.current_step],
+                scene.lanes.centerline[scene.lanes.is_intersection].reshape(-1, 2),
+                scene.lanes.centerline[(scene.lanes.predecessors >= 0).sum(1) > 1, 0],  # merge nodes
+            ]
+            assert (np.abs(np.concatenate(shown) - center) <= half + 1e-6).all(), (family, scene.scene_id)
+            extent = np.ptp(scene.lanes.centerline.reshape(-1, 2), axis=0).max()
+            assert half <= 0.5 * extent + 15.0
+
+
 def test_bad_config_names_the_key():
     with pytest.raises(ConfigError, match=r"data\.synthetic\.families.*roundabout"):
         SyntheticConfig(families={"roundabout": 1.0})
@@ -228,7 +282,7 @@ def test_describe_card_and_panel(tmp_path, default_scenes):
     assert set(card) >= {"all"} and card["all"]["scenes"] == 60
     assert sum(row["scenes"] for key, row in card.items() if key != "all") == 60
     row = card["all"]
-    assert 0.0 <= row["multimodal_share"] <= 1.0 and row["speed_mps"]["p50"] > 1.0
+    assert 0.0 <= row["branch_share"] <= row["multimodal_share"] <= 1.0 and row["speed_mps"]["p50"] > 1.0
     assert card.get("intersection", {"multimodal_share": 1.0})["multimodal_share"] > 0.0
     draw_scene_panel(default_scenes[:6], tmp_path / "panel.png")
     assert (tmp_path / "panel.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -13,16 +13,24 @@ import numpy as np
 from tqdm import tqdm
 
 from hybrid.data.config import SyntheticConfig
+from hybrid.data.describe import MIN_LANE_CHANGE_DISTANCE, lane_change_targets
 from hybrid.data.geometry import points_in_drivable_area
-from hybrid.data.scene import Agents, DrivableArea, Lanes, Scene
+from hybrid.data.scene import NO_LANE, Agents, DrivableArea, Lanes, Scene
 from hybrid.data.synthetic.maps import RoadMap, make_map, to_scene_map
-from hybrid.data.synthetic.traffic import Motion, Routes, Setup, sample_routes, simulate, spawn
+from hybrid.data.synthetic.traffic import Motion, Setup, sample_routes, simulate, spawn
 
 INTERACTION_DISTANCE = 1.0  # metres: a CV extrapolation this close to another agent's true future interacts
 MAX_ATTEMPTS = 8  # maps redrawn when no agent stays on the map for the whole horizon
 SCENES_PER_BATCH = 32  # scenes simulated together; results do not depend on it
 SCENES_PER_CHUNK = 4 * SCENES_PER_BATCH  # scenes drawn before batching them by size
 SPONTANEOUS_LANE_CHANGE = 0.04  # chance per decision that a driver changes lanes without a gain, when safe
+# focal choice weights, measured on the default mix (~0.78 of focal agents multi-modal, ~0.32 reach a
+# lane-graph branch, ~0.32 interactive): a driver who reaches a branch within the future is about
+# BRANCH_WEIGHT times as likely as one with a single route, one who can change lanes LANE_CHANGE_WEIGHT
+# times, and one whose constant-velocity extrapolation runs into another agent INTERACTION_WEIGHT times
+BRANCH_WEIGHT = 100.0
+LANE_CHANGE_WEIGHT = 8.0
+INTERACTION_WEIGHT = 40.0
 
 
 def generate_scene(config: SyntheticConfig, num_observed: int, num_future: int, dt: float, seed: int) -> Scene:
@@ -143,7 +151,7 @@ def _assemble(draft: _Draft, motion: Motion, config: SyntheticConfig, num_observ
     """Focal choice, dropout, observation noise and the Scene itself."""
     rng, setup, plan = draft.rng, draft.setup, motion.plan
     num_agents, num_steps = motion.heading.shape
-    focal = _choose_focal(draft.road, setup.routes, motion, num_observed, dt, rng)
+    focal = _choose_focal(draft, motion, num_observed, dt, rng)
     valid = plan.on_map.T & _dropout(num_agents, num_steps, config.dropout_probability, focal, rng)
     noise = rng.normal(0.0, config.position_noise, motion.position.shape) if config.position_noise > 0 else 0.0
     position = motion.position + noise
@@ -176,16 +184,22 @@ def _assemble(draft: _Draft, motion: Motion, config: SyntheticConfig, num_observ
     return scene
 
 
-def _choose_focal(
-    road: RoadMap, routes: Routes, motion: Motion, num_observed: int, dt: float, rng: np.random.Generator
-) -> int:
-    """Among agents that stay on the map, prefer those that interact (their constant-velocity
-    extrapolation runs into another agent), reach a branch of the lane graph, or manoeuvre."""
-    plan, now = motion.plan, num_observed - 1
+def _choose_focal(draft: _Draft, motion: Motion, num_observed: int, dt: float, rng: np.random.Generator) -> int:
+    """Among agents that stay on the map, prefer those with more than one feasible future (they reach
+    a branch of the lane graph or can change lanes, as `describe.focal_route_count` counts it) and
+    those that interact (their constant-velocity extrapolation runs into another agent) or manoeuvre."""
+    road, routes, plan, now = draft.road, draft.setup.routes, motion.plan, num_observed - 1
+    travel = plan.station[-1] - plan.station[now]
     branching = np.array([len(s) > 1 for s in road.successors] + [False])
     lane_end = routes.start + np.append(road.length, 0.0)[routes.lanes]
     reaches = (lane_end >= plan.station[now][:, None]) & (lane_end < plan.station[-1][:, None])
     branch = (branching[routes.lanes] & reaches).any(1)
+    changeable = np.append((lane_change_targets(draft.lanes) != NO_LANE).any(1), False)
+    change_now = changeable[plan.lane[now]] & (travel >= MIN_LANE_CHANGE_DISTANCE)
+    entered_with_room = (routes.start > plan.station[now][:, None]) & (
+        routes.start <= plan.station[-1][:, None] - MIN_LANE_CHANGE_DISTANCE
+    )
+    change_later = (changeable[routes.lanes] & entered_with_room).any(1)
     future_speed = plan.speed[now:]
     braking = future_speed.max(0) - future_speed.min(0) > 2.5
     lane_change = np.abs(plan.lateral[now:].max(0) - plan.lateral[now:].min(0)) > 1.0
@@ -193,7 +207,9 @@ def _choose_focal(
     yaw = np.angle(np.exp(1j * (motion.heading[:, now] - motion.heading[:, max(now - 5, 0)])))
     turning_now = np.abs(yaw) > 0.08  # its constant-velocity extrapolation leaves the lane
     manoeuvre = braking | lane_change | turning
-    score = 1.0 + 8.0 * branch + 2.0 * manoeuvre + 5.0 * turning_now + 10.0 * _runs_into_others(motion, now, dt)
+    interacts = _runs_into_others(motion, now, dt)
+    choice = 1.0 + np.where(branch, BRANCH_WEIGHT, np.where(change_now | change_later, LANE_CHANGE_WEIGHT, 0.0))
+    score = choice * (1.0 + 2.0 * manoeuvre + 5.0 * turning_now + INTERACTION_WEIGHT * interacts)
     weight = np.where(plan.on_map.all(0), score, 0.0)
     return int(rng.choice(len(weight), p=weight / weight.sum()))
 

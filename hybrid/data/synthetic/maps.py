@@ -278,20 +278,22 @@ def _priority_conflicts(road: RoadMap, rank: dict[int, int], time_gap: float) ->
 
 
 def _highway_merge(builder: _Builder, rng: np.random.Generator, horizon_s: float) -> None:
-    """Main carriageway, an on-ramp that becomes an acceleration lane and tapers into the right lane."""
+    """Main carriageway, an on-ramp that becomes an acceleration lane and tapers into the right lane,
+    and downstream an off-ramp that diverges from the right lane (a branch: drivers exit or stay)."""
     speed = rng.uniform(22.0, 30.0)
     width = rng.uniform(3.4, 3.8)
     upstream = max(rng.uniform(80.0, 140.0), 0.6 * speed * horizon_s)
     accel_length = rng.uniform(60.0, 110.0)
     taper_length = rng.uniform(30.0, 45.0)
+    to_diverge = rng.uniform(25.0, 60.0)
     downstream = max(rng.uniform(80.0, 140.0), 0.8 * speed * horizon_s)
     curvature = rng.uniform(-1.0, 1.0) / 600.0
-    total = upstream + accel_length + taper_length + downstream
+    total = upstream + accel_length + taper_length + to_diverge + downstream
     reference = _integrate_curve(np.zeros(2), 0.0, [(total, curvature)])
     spacing = _arc_length(reference)[-1] / (len(reference) - 1)
-    marks = np.array([0.0, upstream, upstream + accel_length, upstream + accel_length + taper_length, total])
+    marks = np.cumsum([0.0, upstream, accel_length, taper_length, to_diverge, downstream])
     index = np.minimum(np.round(marks / spacing).astype(int), len(reference) - 1)
-    cuts = index[[0, 1, 3, 4]]
+    cuts = index[[0, 1, 3, 4, 5]]
     num_main = int(rng.integers(2, 4))
     main = _parallel_lanes(builder, reference, cuts, width, num_main, speed, lane_change=True)
     right_merge = main[-1][1]
@@ -320,6 +322,17 @@ def _highway_merge(builder: _Builder, rng: np.random.Generator, horizon_s: float
     )
     builder.link(ramp, accel)
     builder.merges.append((taper, right_merge, rng.uniform(1.2, 2.2)))
+    diverge_from = builder.centerlines[main[-1][3]]
+    exit_heading = _start_heading(diverge_from) - rng.uniform(0.2, 0.4)
+    exit_length = rng.uniform(60.0, 100.0)
+    exit_end = diverge_from[0] + exit_length * np.array([np.cos(exit_heading), np.sin(exit_heading)])
+    exit_ramp = builder.lane(
+        _bezier(diverge_from[0], _start_heading(diverge_from), exit_end, exit_heading),
+        width,
+        speed=rng.uniform(15.0, 20.0),
+        lane_change=False,
+    )
+    builder.link(main[-1][2], exit_ramp)
 
 
 @dataclass
@@ -350,8 +363,8 @@ def _junction(
         for i in range(lanes_per_arm):
             side = (i + 0.5) * width * normal
             far, near = (radius + length) * out_dir, radius * out_dir
-            arm_in.append(builder.lane(_line(far + side, near + side), width, speed=speed))
-            arm_out.append(builder.lane(_line(near - side, far - side), width, speed=speed))
+            arm_in.append(builder.lane(_line(far + side, near + side), width, speed=speed, lane_change=True))
+            arm_out.append(builder.lane(_line(near - side, far - side), width, speed=speed, lane_change=True))
         for i in range(lanes_per_arm - 1):
             builder.neighbors(arm_in[i], arm_in[i + 1])
             builder.neighbors(arm_out[i], arm_out[i + 1])

@@ -1,0 +1,174 @@
+"""Speed of the DL stage on the embedded synthetic scenes, next to a naive dense reference.
+
+Figures (2 CPU threads, batch 32 scenes, median of >= 5 repeats after warm-up):
+- featurisation: serial, and through `make_loader` with 2 workers;
+- the default model: training (forward + backward + AdamW step) and inference scenes/s;
+- the naive reference of the same size: every agent attends to all agents and lane segments of its
+  scene (no radius, no top-k) with textbook eq. 1 (keys and values projected for every source and
+  every stacked type);
+- achieved GFLOP/s of each (FLOPs counted by `FlopCounterMode`) against an fp32 matmul.
+
+Run: `python -m benchmarks.bench_dl [--quick]`; prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+from collections.abc import Callable
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from hybrid.data.config import SyntheticConfig
+from hybrid.data.dataset import make_loader
+from hybrid.data.features import Batch, collate, featurise
+from hybrid.data.synthetic.generate import generate_scenes
+from hybrid.dl.attention import TypedAttention
+from hybrid.dl.config import ModelConfig
+from hybrid.dl.losses import trajectory_loss
+from hybrid.dl.model import HeteroGraphTransformer
+
+BATCH_SIZE = 32
+NAIVE_BATCH_SIZE = 8  # the dense reference is ~30x slower: fewer scenes per step keep the run short
+THREADS = 2
+DENSE = {"local_radius": 1e9, "max_agent_neighbors": 1 << 20, "max_lane_neighbors": 1 << 20}
+
+
+class TextbookTypedAttention(TypedAttention):
+    """Eq. 1 as written: keys and values of every source for every type, then the combination."""
+
+    def forward(self, centre: torch.Tensor, sources: torch.Tensor, membership: torch.Tensor) -> torch.Tensor:
+        m, s, _ = sources.shape
+        g, h = self.num_types, self.num_heads
+        query = (torch.einsum("md,gde->mge", centre, self.query_weight) + self.query_bias).view(m, g, h, -1)
+        key = torch.einsum("msi,gie->mgse", sources, self.key_weight).view(m, g, s, h, -1)
+        value = (torch.einsum("msi,gie->mgse", sources, self.value_weight) + self.value_bias[:, None]).view(
+            m, g, s, h, -1
+        )
+        scores = torch.einsum("mghe,mgshe->mghs", query, key) / math.sqrt(query.shape[-1])
+        mask = membership.permute(0, 2, 1)[:, :, None, :]
+        weights = torch.softmax(scores.masked_fill(~mask, torch.finfo(scores.dtype).min), -1) * mask
+        aggregated = torch.einsum("mghs,mgshe->mghe", weights, value).reshape(m, g, -1)
+        if g == 1:
+            return aggregated[:, 0]
+        present = membership.any(1)
+        type_scores = self.type_score(aggregated).squeeze(-1).masked_fill(~present, torch.finfo(scores.dtype).min)
+        return ((torch.softmax(type_scores, 1) * present)[..., None] * aggregated).sum(1)
+
+
+def naive_reference(model: HeteroGraphTransformer) -> HeteroGraphTransformer:
+    """The same model (same parameters) with every attention computed the textbook way."""
+    for module in model.modules():
+        if type(module) is TypedAttention:
+            module.__class__ = TextbookTypedAttention
+    return model
+
+
+def median_seconds(work: Callable[[], object], repeats: int, warmup: int = 2) -> float:
+    for _ in range(warmup):
+        work()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        work()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def count_flops(work: Callable[[], object]) -> int:
+    with FlopCounterMode(display=False) as counter:
+        work()
+    return counter.get_total_flops()
+
+
+def matmul_gflops(repeats: int, size: int = 1024) -> float:
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    return 2 * size**3 / median_seconds(lambda: a @ b, repeats) / 1e9
+
+
+def model_speed(model: HeteroGraphTransformer, batch: Batch, repeats: int) -> dict[str, float]:
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4, fused=True)  # as TrajectoryModule
+
+    def train_step() -> None:
+        output = model(batch)
+        loss = trajectory_loss(output, batch.future, batch.future_valid, "endpoint", "soft")["loss"]
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+
+    def forward() -> None:
+        with torch.inference_mode():
+            model(batch)
+
+    matmul = matmul_gflops(repeats)  # measured next to each row: the machine's load drifts during a run
+    model.train()
+    train_seconds = median_seconds(train_step, repeats)
+    train_flops = count_flops(train_step)
+    model.eval()
+    forward_seconds = median_seconds(forward, repeats)
+    forward_flops = count_flops(forward)
+    scenes = len(batch.scene_ids)
+    return {
+        "train_scenes_per_s": scenes / train_seconds,
+        "forward_scenes_per_s": scenes / forward_seconds,
+        "train_gflops_per_s": train_flops / train_seconds / 1e9,
+        "forward_gflops_per_s": forward_flops / forward_seconds / 1e9,
+        "train_gflop_per_step": train_flops / 1e9,
+        "matmul_fp32_gflops_per_s": matmul,
+        "train_fraction_of_matmul": train_flops / train_seconds / 1e9 / matmul,
+    }
+
+
+def loader_speed(scenes: list, repeats: int) -> dict[str, float]:
+    serial = median_seconds(lambda: [featurise(s) for s in scenes], repeats=3, warmup=1)
+    loader = make_loader(scenes, BATCH_SIZE, shuffle=True, num_workers=2, seed=0)
+    workers = median_seconds(lambda: list(loader), repeats=max(repeats // 2, 2), warmup=1)
+    return {
+        "featurise_serial_scenes_per_s": len(scenes) / serial,
+        "loader_2_workers_scenes_per_s": len(scenes) / workers,
+    }
+
+
+def run(quick: bool = False) -> dict:
+    torch.set_num_threads(THREADS)
+    torch.manual_seed(0)
+    repeats = 5 if quick else 7
+    scenes = generate_scenes(SyntheticConfig(), num_observed=20, num_future=30, dt=0.1, seed=0, count=4 * BATCH_SIZE)
+    cfg = ModelConfig()
+    batch = collate([(i, featurise(s)) for i, s in enumerate(scenes[:BATCH_SIZE])])
+    dense_batch = collate([(i, featurise(s, **DENSE)) for i, s in enumerate(scenes[:NAIVE_BATCH_SIZE])])
+    results: dict = {
+        "threads": THREADS,
+        "batch_scenes": BATCH_SIZE,
+        "naive_batch_scenes": NAIVE_BATCH_SIZE,
+        "agents_per_scene": batch.num_agents / BATCH_SIZE,
+        "lanes_per_scene": sum(len(s.lanes) for s in scenes[:BATCH_SIZE]) / BATCH_SIZE,
+        "local_sources_per_agent": float(
+            batch.agent_neighbor_valid.sum(1).float().mean() + batch.lane_valid.sum(1).float().mean()
+        ),
+        "dense_sources_per_agent": float(
+            dense_batch.agent_neighbor_valid.sum(1).float().mean() + dense_batch.lane_valid.sum(1).float().mean()
+        ),
+    }
+    results["model"] = model_speed(HeteroGraphTransformer(cfg), batch, repeats)
+    results["naive_dense"] = model_speed(naive_reference(HeteroGraphTransformer(cfg)), dense_batch, repeats)
+    if not quick:
+        paper = ModelConfig(num_temporal_layers=3, num_local_layers=1, num_global_layers=3)
+        results["paper_profile"] = model_speed(HeteroGraphTransformer(paper), batch, repeats)
+    results.update(loader_speed(scenes, repeats))
+    results["loader_over_training"] = results["loader_2_workers_scenes_per_s"] / results["model"]["train_scenes_per_s"]
+    results["train_speedup_over_naive"] = (
+        results["model"]["train_scenes_per_s"] / results["naive_dense"]["train_scenes_per_s"]
+    )
+    print(json.dumps(results, indent=2))
+    return results
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats, no paper-profile row")
+    run(parser.parse_args().quick)

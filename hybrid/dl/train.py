@@ -1,0 +1,117 @@
+"""`fit`: train the heterogeneous graph Transformer with Lightning and return the best checkpoint."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
+from lightning.pytorch.plugins.io import TorchCheckpointIO
+
+from hybrid.data.dataset import make_loader
+from hybrid.data.scene import Scene
+from hybrid.dl.config import ModelConfig, TrainerConfig
+from hybrid.dl.module import TrajectoryModule
+
+
+class AtomicCheckpointIO(TorchCheckpointIO):
+    """Writes each checkpoint to a temporary file and renames it, so no reader sees half a file."""
+
+    def save_checkpoint(self, checkpoint: dict[str, Any], path: str | Path, storage_options: Any = None) -> None:
+        path = Path(path)
+        temporary = path.with_name(f"{path.name}.tmp")
+        super().save_checkpoint(checkpoint, temporary, storage_options)
+        os.replace(temporary, path)
+
+
+def check_scenes(scenes: list[Scene], model_cfg: ModelConfig, split: str) -> None:
+    """Every scene must match the horizon the model is built for; fail naming the scene and field."""
+    if not scenes:
+        raise ValueError(f"{split}: no scenes to train or validate on")
+    for scene in scenes:
+        if scene.num_observed != model_cfg.num_observed:
+            raise ValueError(
+                f"{split} scene {scene.scene_id}: num_observed {scene.num_observed} != model.num_observed "
+                f"{model_cfg.num_observed}"
+            )
+        if scene.num_future != model_cfg.num_future:
+            raise ValueError(
+                f"{split} scene {scene.scene_id}: num_future {scene.num_future} != model.num_future "
+                f"{model_cfg.num_future}"
+            )
+
+
+def cpu_threads() -> int:
+    """The cores this process may run on (the container's share, not the host's)."""
+    return max(len(os.sched_getaffinity(0)), 1)
+
+
+def loader_kwargs(model_cfg: ModelConfig) -> dict[str, Any]:
+    return {
+        "local_radius": model_cfg.local_radius,
+        "max_agent_neighbors": model_cfg.max_agent_neighbors,
+        "max_lane_neighbors": model_cfg.max_lane_neighbors,
+    }
+
+
+def fit(
+    train_scenes: list[Scene],
+    val_scenes: list[Scene],
+    model_cfg: ModelConfig,
+    trainer_cfg: TrainerConfig,
+    seed: int,
+    out_dir: Path,
+    logger: Any = None,
+    num_workers: int = 2,
+    progress: bool = True,
+) -> Path:
+    """Train on `train_scenes`, validate every epoch, keep the best (val_minFDE) and last checkpoints.
+
+    `logger` is any Lightning logger (e.g. MLFlowLogger); without one nothing is logged. Returns the
+    path of the best checkpoint under `out_dir/checkpoints`.
+    """
+    check_scenes(train_scenes, model_cfg, "train")
+    check_scenes(val_scenes, model_cfg, "val")
+    if not any((s.agents.focal & s.agents.valid[:, s.current_step] & s.agents.valid[:, -1]).any() for s in val_scenes):
+        raise ValueError(
+            "val: no scene has a focal agent observed now with a valid final step, val_minFDE is undefined"
+        )
+    L.seed_everything(seed, workers=True)
+    torch.set_num_threads(cpu_threads())
+    out_dir = Path(out_dir)
+    module = TrajectoryModule.from_configs(model_cfg, trainer_cfg)
+    graph = loader_kwargs(model_cfg)
+    train_loader = make_loader(train_scenes, trainer_cfg.batch_size, True, num_workers, seed, **graph)
+    val_loader = make_loader(val_scenes, trainer_cfg.batch_size, False, num_workers, seed, **graph)
+    checkpoint = ModelCheckpoint(
+        dirpath=out_dir / "checkpoints",
+        filename="best-{epoch:03d}",
+        monitor="val_minFDE",
+        mode="min",
+        save_top_k=1,
+        save_last=True,
+    )
+    callbacks: list[L.Callback] = [checkpoint]
+    if logger is not None:
+        callbacks.append(LearningRateMonitor(logging_interval="epoch"))
+    trainer = L.Trainer(
+        max_epochs=trainer_cfg.max_epochs,
+        accelerator=trainer_cfg.accelerator,
+        devices=trainer_cfg.devices,
+        strategy=trainer_cfg.strategy,
+        precision=trainer_cfg.precision,
+        logger=logger if logger is not None else False,
+        callbacks=callbacks,
+        plugins=[AtomicCheckpointIO()],
+        enable_progress_bar=progress,
+        enable_model_summary=progress,
+        log_every_n_steps=min(trainer_cfg.log_every_n_steps, len(train_loader)),
+        default_root_dir=out_dir,
+    )
+    trainer.fit(module, train_loader, val_loader)
+    if not checkpoint.best_model_path:
+        raise RuntimeError(f"training wrote no best checkpoint under {out_dir / 'checkpoints'}")
+    return Path(checkpoint.best_model_path)

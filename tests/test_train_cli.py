@@ -1,0 +1,115 @@
+"""The product's face, end to end: `python -m hybrid.train ...` as a user types it, read back from MLflow."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import rerun as rr
+from mlflow.tracking import MlflowClient
+
+REPO = Path(__file__).resolve().parents[1]
+VAL_KEYS = {"val_minADE", "val_minFDE", "val_MR", "val_brier_minFDE", "val_collision_rate", "val_feasible_rate"}
+SMALL = ["profile=smoke", "data.num_train=60", "data.num_val=20", "data.num_test=5"]
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory) -> Path:
+    """One working directory (store, caches, stage outputs) for the module, so data is generated once."""
+    return tmp_path_factory.mktemp("cli")
+
+
+def train(workspace: Path, *overrides: str, multirun: bool = False, timeout: int = 400) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{workspace / 'mlflow.db'}", "HYDRA_FULL_ERROR": "1"}
+    env.pop("HYBRID_MLFLOW_PARENT_RUN_ID", None)
+    command = [
+        sys.executable,
+        "-m",
+        "hybrid.train",
+        *(["--multirun"] if multirun else []),
+        f"hydra.run.dir={workspace / 'outputs'}",
+        f"hydra.sweep.dir={workspace / 'multirun'}",
+        f"data.cache_dir={workspace / 'data'}",
+        f"work_dir={workspace / 'stages'}",
+        *overrides,
+    ]
+    result = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-6000:]
+    return result
+
+
+def runs(workspace: Path, experiment: str, **tags: str):
+    client = MlflowClient(f"sqlite:///{workspace / 'mlflow.db'}")
+    found = client.get_experiment_by_name(experiment)
+    assert found is not None, f"experiment {experiment} missing"
+    filters = " and ".join(f"tags.{k} = '{v}'" for k, v in tags.items()) or None
+    return client, client.search_runs([found.experiment_id], filter_string=filters, max_results=1000)
+
+
+def test_baseline_on_synthetic_logs_both_rows_under_one_parent(workspace):
+    result = train(workspace, "stage=baseline", *SMALL)
+    assert "lane_follow" in result.stdout
+    client, found = runs(workspace, "hybrid", stage="baseline")
+    rows = {r.data.tags["row"]: r for r in found}
+    assert set(rows) == {"cv", "lane_follow"}
+    assert len({r.data.tags["mlflow.parentRunId"] for r in found}) == 1
+    for run in rows.values():
+        assert VAL_KEYS | {"val_DAC"} <= set(run.data.metrics)
+        assert run.data.metrics["val_DAC"] < 1.0
+        artifacts = {a.path for a in client.list_artifacts(run.info.run_id)}
+        assert {"config.yaml", "pip_freeze.txt", "dataset_card"} <= artifacts
+
+
+def test_baseline_on_map_free_argoverse1_has_no_dac(workspace, shared_data):
+    root = shared_data / "av1" / "real_dev"
+    train(
+        workspace,
+        "stage=baseline",
+        "profile=smoke",
+        "data=av1",
+        f"data.root={root}",
+        "data.num_val=91",
+        "data.num_train=400",
+        "tracking.experiment=av1",
+    )
+    _, found = runs(workspace, "av1")
+    assert {r.data.tags["row"] for r in found if "row" in r.data.tags} == {"cv", "lane_follow"}
+    for run in found:
+        if "row" in run.data.tags:
+            assert set(run.data.metrics) >= VAL_KEYS and "val_DAC" not in run.data.metrics
+
+
+def test_baseline_on_argoverse2_fixture_has_every_metric(workspace, shared_data):
+    root = shared_data / "av2" / "forecasting"
+    train(workspace, "stage=baseline", "profile=smoke", "data=av2", f"data.root={root}", "tracking.experiment=av2")
+    _, found = runs(workspace, "av2")
+    rows = [r for r in found if "row" in r.data.tags]
+    assert len(rows) == 2
+    for run in rows:
+        assert VAL_KEYS | {"val_DAC"} <= set(run.data.metrics)
+
+
+def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):
+    train(workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900)
+    client, found = runs(workspace, "rl_table", ablation="rl_table")
+    rows = {r.data.tags["row"] for r in found}
+    assert {"vanilla", "vanilla_kin", "transformer", "transformer_kin", "spline"} <= rows
+    parents = {r.data.tags["mlflow.parentRunId"] for r in found}
+    assert len(parents) == 1  # every child under the sweep's one parent
+    paper_row = next(r for r in found if r.data.tags["row"] == "transformer_kin")
+    assert VAL_KEYS | {"val_goal_reach_rate", "val_untrained_minADE", "rl/episode_reward"} <= set(
+        paper_row.data.metrics
+    )
+    local = client.download_artifacts(paper_row.info.run_id, "rerun/rollouts.rrd", str(workspace))
+    entities = {str(chunk.entity_path) for chunk in rr.chunk.RrdReader(local).stream()}
+    assert any(e.endswith("/rl/agents") for e in entities) and any(e.endswith("/map/centerlines") for e in entities)
+
+
+def test_rerunning_a_finished_sweep_skips_every_row(workspace):
+    result = train(
+        workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900
+    )
+    assert result.stderr.count("skipping") >= 4 or result.stdout.count("skipping") >= 4
