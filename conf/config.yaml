@@ -10,7 +10,7 @@ defaults:
   - reward: paper
   - rl: ppo
   - eval: argoverse
-  - stage: baseline
+  - stage: hybrid
   - tracking: mlflow
   - profile: default
   - row: null

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import os
+from pathlib import Path
 
 import hydra
 import torch
@@ -12,8 +13,8 @@ from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
 
-from hybrid.config import register_configs, to_config
-from hybrid.stages import Results, run_stage
+from hybrid.config import Config, register_configs, to_config
+from hybrid.stages import Results, config_hash, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import Tracker, tracking_uri
 
@@ -34,10 +35,37 @@ def print_results(results: Results, title: str) -> None:
     Console(width=150).print(table)
 
 
+def ddp_worker_rank() -> int:
+    """Non-zero in a DDP worker that Lightning (or torchrun) started by re-running this same command."""
+    return max(int(os.environ.get(name) or 0) for name in ("RANK", "NODE_RANK", "LOCAL_RANK"))
+
+
+def train_dl_as_ddp_worker(config: Config) -> None:
+    """A DDP worker joins the DL stage's training and nothing else: rank 0 alone tracks, evaluates and
+    writes outputs, so a DDP run records one set of runs."""
+    from hybrid.data.sources import load_splits
+    from hybrid.dl.train import fit
+
+    data = load_splits(config.data, progress=False)  # rank 0 built the cache before it launched this worker
+    fit(
+        data.splits["train"],
+        data.splits["val"],
+        config.model,
+        config.trainer,
+        seed=config.seed,
+        out_dir=Path(config.work_dir) / "dl" / config_hash(config.data, config.model, config.trainer, config.seed),
+        num_workers=config.data.num_workers,
+        progress=False,
+    )  # the same out_dir as StageRunner._dl_predictor: the ranks share checkpoints
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
     torch.set_num_threads(config.num_threads)
+    if ddp_worker_rank() > 0:
+        train_dl_as_ddp_worker(config)
+        return
     uri = tracking_uri(config.tracking.uri)
     hydra_cfg = HydraConfig.get()
     tracker = Tracker(uri, config.tracking.experiment, os.environ.get(PARENT_RUN_ENV), hydra_cfg.job.name)

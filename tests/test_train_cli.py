@@ -113,3 +113,29 @@ def test_rerunning_a_finished_sweep_skips_every_row(workspace):
         workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900
     )
     assert result.stderr.count("skipping") >= 4 or result.stdout.count("skipping") >= 4
+
+
+def test_dl_table_sweep_logs_four_variants(workspace):
+    train(workspace, "ablation=dl_table", "seed=0", *SMALL, "trainer.max_epochs=1", multirun=True, timeout=900)
+    _, found = runs(workspace, "dl_table", ablation="dl_table")
+    rows = {r.data.tags["row"]: r for r in found}
+    assert set(rows) == {"none", "type_attr", "dir_attr_type_stack", "type_attr_dir_stack"}
+    for run in rows.values():
+        assert {"val_minADE", "val_minFDE", "val_MR", "val_DAC", "calibration_rectified_fraction"} <= set(
+            run.data.metrics
+        )
+
+
+def test_default_command_runs_the_hybrid_stage_with_a_recording(workspace):
+    result = train(workspace, *SMALL, "trainer.max_epochs=1", "rl.total_timesteps=1024")
+    assert "hybrid" in result.stdout
+    client, found = runs(workspace, "hybrid", stage="hybrid")
+    rows = {r.data.tags["row"]: r for r in found}
+    assert set(rows) == {"cv", "lane_follow", "dl", "dl_spline", "hybrid"}
+    hybrid = rows["hybrid"]
+    assert VAL_KEYS | {"val_DAC", "val_goal_reach_rate"} <= set(hybrid.data.metrics)
+    local = client.download_artifacts(hybrid.info.run_id, "rerun/rollouts.rrd", str(workspace / "hybrid"))
+    entities = {str(chunk.entity_path) for chunk in rr.chunk.RrdReader(local).stream()}
+    for suffix in ("/dl/modes", "/key_positions/raw", "/key_positions/calibrated", "/subscenes", "/rl/agents"):
+        assert any(e.endswith(suffix) for e in entities), suffix
+    assert "figures/fig4_dl_vs_hybrid.png" in {a.path for a in client.list_artifacts(hybrid.info.run_id, "figures")}

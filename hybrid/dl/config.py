@@ -60,7 +60,7 @@ class ModelConfig:
 class TrainerConfig:
     max_epochs: int = 10
     batch_size: int = 32
-    lr: float = 5e-4
+    lr: float = 2e-3
     weight_decay: float = 1e-4
     warmup_fraction: float = 0.05  # share of the optimizer steps with a linear warm-up before the cosine decay
     winner_criterion: str = "endpoint"  # best mode for the WTA regression: "endpoint" (FDE) or "ade"

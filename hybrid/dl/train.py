@@ -10,6 +10,7 @@ import lightning as L
 import torch
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.plugins.io import TorchCheckpointIO
+from lightning.pytorch.strategies import DDPStrategy
 
 from hybrid.data.dataset import make_loader
 from hybrid.data.scene import Scene
@@ -49,6 +50,11 @@ def cpu_threads() -> int:
     return max(len(os.sched_getaffinity(0)), 1)
 
 
+def trainer_strategy(name: str) -> str | DDPStrategy:
+    """`ddp` tolerates parameters a step leaves unused (an aggregation over one type skips its type scores)."""
+    return DDPStrategy(find_unused_parameters=True) if name == "ddp" else name
+
+
 def loader_kwargs(model_cfg: ModelConfig) -> dict[str, Any]:
     return {
         "local_radius": model_cfg.local_radius,
@@ -71,7 +77,8 @@ def fit(
     """Train on `train_scenes`, validate every epoch, keep the best (val_minFDE) and last checkpoints.
 
     `logger` is any Lightning logger (e.g. MLFlowLogger); without one nothing is logged. Returns the
-    path of the best checkpoint under `out_dir/checkpoints`.
+    path of the best checkpoint under `out_dir/checkpoints`. A `last.ckpt` already there (a killed run)
+    is resumed: its epochs, optimiser and best-checkpoint tracking carry on.
     """
     check_scenes(train_scenes, model_cfg, "train")
     check_scenes(val_scenes, model_cfg, "val")
@@ -101,8 +108,10 @@ def fit(
         max_epochs=trainer_cfg.max_epochs,
         accelerator=trainer_cfg.accelerator,
         devices=trainer_cfg.devices,
-        strategy=trainer_cfg.strategy,
+        strategy=trainer_strategy(trainer_cfg.strategy),
         precision=trainer_cfg.precision,
+        # on CPU, multi-threaded gather/scatter backward sums in thread order: same seed, other weights
+        deterministic=trainer_cfg.accelerator == "cpu",
         logger=logger if logger is not None else False,
         callbacks=callbacks,
         plugins=[AtomicCheckpointIO()],
@@ -111,7 +120,8 @@ def fit(
         log_every_n_steps=min(trainer_cfg.log_every_n_steps, len(train_loader)),
         default_root_dir=out_dir,
     )
-    trainer.fit(module, train_loader, val_loader)
+    last = out_dir / "checkpoints" / "last.ckpt"  # left by an interrupted run of this config: resume from it
+    trainer.fit(module, train_loader, val_loader, ckpt_path=last if last.exists() else None)
     if not checkpoint.best_model_path:
         raise RuntimeError(f"training wrote no best checkpoint under {out_dir / 'checkpoints'}")
     return Path(checkpoint.best_model_path)

@@ -63,7 +63,7 @@ class RewardConfig:
     w_smooth: float = 0.1
     w_collision: float = 0.5
     alpha: float = 0.6  # own reward vs the sub-scene mean
-    goal_sigma: float = 2.0  # m, width of the Gaussian heat map around the current key position
+    goal_sigma: float = 5.0  # m, heat-map width: wide enough to shape the first steps toward a key 10 m away
     key_step_bonus: float = 3.0
     smooth_form: str = "penalty"  # penalty | literal (the paper's printed -N(a; 0, sigma))
     smooth_sigma_accel: float = 2.0  # m/s^2, scale of the longitudinal-acceleration term
