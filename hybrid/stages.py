@@ -42,6 +42,28 @@ def config_hash(*sections: object) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def source_hash(*packages: str) -> str:
+    """Hash of the source files a stage output is built by, so editing the code invalidates the output."""
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for package in packages:
+        target = root / package
+        for path in sorted(target.rglob("*.py")) if target.is_dir() else [target]:
+            digest.update(path.relative_to(root).as_posix().encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def dl_output_dir(cfg: Config) -> Path:
+    code = source_hash("dl", "data/features.py", "data/dataset.py")
+    return Path(cfg.work_dir) / "dl" / config_hash(cfg.data, cfg.model, cfg.trainer, cfg.seed, code)
+
+
+def rl_output_dir(cfg: Config) -> Path:
+    code = source_hash("rl")
+    return Path(cfg.work_dir) / "rl" / config_hash(cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.seed, code)
+
+
 class StageRunner:
     """Runs the rows of one job's stage, logging each row as its own child run."""
 
@@ -144,7 +166,7 @@ class StageRunner:
         from hybrid.dl.train import fit
 
         cfg = self.cfg
-        out_dir = self.work_dir / "dl" / config_hash(cfg.data, cfg.model, cfg.trainer, cfg.seed)
+        out_dir = dl_output_dir(cfg)
         checkpoint = out_dir / "best.ckpt"
         if checkpoint.exists():
             log.info("DL stage: reusing %s", checkpoint)
@@ -182,8 +204,7 @@ class StageRunner:
         from hybrid.rl.ppo import train_policy
 
         cfg = self.cfg
-        sections = (cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.seed)
-        out_dir = self.work_dir / "rl" / config_hash(*sections)
+        out_dir = rl_output_dir(cfg)
         model = out_dir / "policy.zip"
         if model.exists():
             log.info("RL stage: reusing %s", model)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 import os
-from pathlib import Path
 
 import hydra
 import torch
@@ -14,7 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from hybrid.config import Config, register_configs, to_config
-from hybrid.stages import Results, config_hash, run_stage
+from hybrid.stages import Results, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import Tracker, tracking_uri
 
@@ -53,7 +52,7 @@ def train_dl_as_ddp_worker(config: Config) -> None:
         config.model,
         config.trainer,
         seed=config.seed,
-        out_dir=Path(config.work_dir) / "dl" / config_hash(config.data, config.model, config.trainer, config.seed),
+        out_dir=dl_output_dir(config),
         num_workers=config.data.num_workers,
         progress=False,
     )  # the same out_dir as StageRunner._dl_predictor: the ranks share checkpoints

@@ -46,7 +46,8 @@ def runs(workspace: Path, experiment: str, **tags: str):
     found = client.get_experiment_by_name(experiment)
     assert found is not None, f"experiment {experiment} missing"
     filters = " and ".join(f"tags.{k} = '{v}'" for k, v in tags.items()) or None
-    return client, client.search_runs([found.experiment_id], filter_string=filters, max_results=1000)
+    found_runs = client.search_runs([found.experiment_id], filter_string=filters, max_results=1000)
+    return client, [r for r in found_runs if "row" in r.data.tags]  # row runs only, not the sweep's parent
 
 
 def test_baseline_on_synthetic_logs_both_rows_under_one_parent(workspace):
@@ -76,19 +77,17 @@ def test_baseline_on_map_free_argoverse1_has_no_dac(workspace, shared_data):
         "tracking.experiment=av1",
     )
     _, found = runs(workspace, "av1")
-    assert {r.data.tags["row"] for r in found if "row" in r.data.tags} == {"cv", "lane_follow"}
+    assert {r.data.tags["row"] for r in found} == {"cv", "lane_follow"}
     for run in found:
-        if "row" in run.data.tags:
-            assert set(run.data.metrics) >= VAL_KEYS and "val_DAC" not in run.data.metrics
+        assert set(run.data.metrics) >= VAL_KEYS and "val_DAC" not in run.data.metrics
 
 
 def test_baseline_on_argoverse2_fixture_has_every_metric(workspace, shared_data):
     root = shared_data / "av2" / "forecasting"
     train(workspace, "stage=baseline", "profile=smoke", "data=av2", f"data.root={root}", "tracking.experiment=av2")
     _, found = runs(workspace, "av2")
-    rows = [r for r in found if "row" in r.data.tags]
-    assert len(rows) == 2
-    for run in rows:
+    assert len(found) == 2
+    for run in found:
         assert VAL_KEYS | {"val_DAC"} <= set(run.data.metrics)
 
 

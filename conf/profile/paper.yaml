@@ -16,6 +16,7 @@ rl:
   train_fraction: 0.01
   learning_rate: 1.0e-4
   n_steps: 512
+  num_envs: 16  # buffer 512 × 16 = 8192 (the paper prints 8092)
   batch_size: 1024
   gamma: 0.95
   gae_lambda: 0.97

@@ -12,6 +12,7 @@ rl:
   n_steps: 64
   batch_size: 256
   n_epochs: 2
+  learning_rate: 3.0e-4
   train_fraction: 1.0
 tracking:
   rerun_scenes: 2

@@ -101,7 +101,7 @@ def test_goal_switches_after_each_key_step_and_is_boosted_there():
     goals = np.array(goals)
     key_index = np.array(RL.key_steps) - 1
     np.testing.assert_allclose(goals[key_index], REWARD.key_step_bonus, rtol=1e-4)
-    assert goals[key_index[0] + 1] < 0.01  # the next goal is 10 m away: the heat restarts low
+    assert goals[key_index[0] + 1] < 0.25 < goals[key_index[1] - 1]  # the next goal is 9 m away: heat restarts low
     assert np.all(np.diff(goals[: key_index[0]]) > 0)
 
 

@@ -1,0 +1,123 @@
+"""Parallel jobs (joblib launcher) record every run under the sweep's parent, in the sweep's experiment,
+once, with every metric, against a sqlite store and against a real `mlflow server`; an unreachable server
+stops the CLI before any work starts."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from mlflow.tracking import MlflowClient
+
+from tests.reliability.conftest import TINY, TINY_RL, child_runs, experiment_runs, kill_group, run_train
+
+ROWS, SEEDS = ("vanilla", "vanilla_kin"), (0,)
+SWEEP = [
+    "ablation=rl_table",
+    f"row={','.join(ROWS)}",
+    f"seed={','.join(map(str, SEEDS))}",
+    "hydra/launcher=joblib",
+    "hydra.launcher.n_jobs=2",
+    *TINY,
+    *TINY_RL,
+    "rl.total_timesteps=128",  # two rollouts: two points in every training metric's history
+]
+RL_METRICS = {"val_minADE", "val_minFDE", "val_MR", "val_goal_reach_rate", "val_untrained_minADE", "rl_train_seconds"}
+HISTORY = ("rl/value_loss", "rl/agent_steps_per_s")
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.fixture
+def mlflow_server(tmp_path: Path) -> Iterator[str]:
+    """A real tracking server on a free local port, in its own process group, killed at the end."""
+    port = free_port()
+    command = [
+        sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port), "--workers", "1",
+        "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
+        "--artifacts-destination", str(tmp_path / "server_artifacts"),
+    ]  # fmt: skip
+    env = {**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
+    log = (tmp_path / "server.log").open("wb")
+    server = subprocess.Popen(
+        command, cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+    )
+    uri = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            try:
+                with urllib.request.urlopen(f"{uri}/health", timeout=2):
+                    break
+            except OSError:
+                if server.poll() is not None or time.monotonic() > deadline:
+                    log_text = (tmp_path / "server.log").read_text()
+                    raise RuntimeError(f"mlflow server did not come up: {log_text}") from None
+                time.sleep(0.5)
+        yield uri
+    finally:
+        kill_group(server)
+
+
+@pytest.fixture(params=["sqlite", "server"])
+def store(request) -> str:
+    return request.getfixturevalue("mlflow_server" if request.param == "server" else "sqlite_uri")
+
+
+def test_parallel_jobs_lose_and_duplicate_nothing(tmp_path: Path, store: str):
+    result = run_train(tmp_path, store, *SWEEP, multirun=True, timeout=400)
+    assert result.returncode == 0, result.stderr[-4000:]
+    assert "Joblib.Parallel(n_jobs=2" in result.stdout
+
+    runs = experiment_runs(store, "rl_table")
+    parents = [run for run in runs if run.data.tags.get("sweep") == "true"]
+    assert len(parents) == 1
+    children = child_runs(runs)
+    assert {run.data.tags["mlflow.parentRunId"] for run in children} == {parents[0].info.run_id}
+    assert len({run.data.tags["pid"] for run in children}) == 2  # two worker processes did the work
+    assert not experiment_runs(store, "Default")
+
+    # one job per (row, seed), told apart by its config hash; each logs its row and the spline reference once
+    runs_per_row = Counter((run.data.tags["config_hash"], run.data.tags["row"]) for run in children)
+    assert set(runs_per_row.values()) == {1}, runs_per_row
+    jobs: dict[str, set[str]] = {}
+    for run in children:
+        jobs.setdefault(run.data.tags["config_hash"], set()).add(run.data.tags["row"])
+    assert sorted(map(sorted, jobs.values())) == sorted(sorted({row, "spline"}) for row in ROWS for _ in SEEDS)
+    assert {run.info.status for run in children} == {"FINISHED"}
+
+    client = MlflowClient(store)
+    for run in children:
+        if run.data.tags["row"] == "spline":
+            assert {"val_minADE", "val_goal_reach_rate"} <= set(run.data.metrics)
+            continue
+        assert set(run.data.metrics) >= RL_METRICS, RL_METRICS - set(run.data.metrics)
+        for name in HISTORY:
+            assert [m.step for m in client.get_metric_history(run.info.run_id, name)] == [64, 128], name
+    print(
+        f"\n{len(children)} child runs from {len(SEEDS) * len(ROWS)} jobs on 2 workers ({store.split(':')[0]}): "
+        "0 lost, 0 duplicated, 0 in Default"
+    )
+
+
+@pytest.mark.parametrize("multirun", [False, True], ids=["run", "multirun"])
+def test_unreachable_server_stops_the_cli_before_any_work(tmp_path: Path, multirun: bool):
+    started = time.monotonic()
+    result = run_train(tmp_path, f"http://127.0.0.1:{free_port()}", "stage=baseline", *TINY, multirun=multirun)
+    elapsed = time.monotonic() - started
+    assert result.returncode != 0
+    assert "TrackingUnavailable" in result.stderr and "unreachable" in result.stderr, result.stderr[-2000:]
+    assert not (tmp_path / "data").exists() and not (tmp_path / "stages").exists()
+    assert elapsed < 60, f"took {elapsed:.0f} s to notice"
