@@ -8,14 +8,14 @@ columns: [minADE, minFDE, MR, DAC]
 lower_is_better: [minADE, minFDE, MR]
 rows:
   - key: none
-    label: "/ | /"
+    label: "attr / · stack /"
     paper: {minADE: 0.735, minFDE: 1.160, MR: 0.124}
   - key: type_attr
-    label: "Lane/Agent | /"
+    label: "attr Lane/Agent · stack /"
     paper: {minADE: 0.727, minFDE: 1.149, MR: 0.122}
   - key: dir_attr_type_stack
-    label: "L/R/F/B | Lane/Agent"
+    label: "attr L/R/F/B · stack Lane/Agent"
     paper: {minADE: 0.712, minFDE: 1.138, MR: 0.121}
   - key: type_attr_dir_stack
-    label: "Lane/Agent | L/R/F/B (paper's)"
+    label: "attr Lane/Agent · stack L/R/F/B (paper's)"
     paper: {minADE: 0.709, minFDE: 1.114, MR: 0.117}

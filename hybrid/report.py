@@ -52,6 +52,7 @@ class TableData:
     cells: dict[str, dict[str, Cell]] = field(default_factory=dict)  # row → column → Cell
     run_ids: dict[str, list[str]] = field(default_factory=dict)  # row → run ids (one per seed)
     last_update: int = 0  # ms since epoch of the newest run used
+    profiles: set[str] = field(default_factory=set)  # the `profile` tags of the runs used
 
     @property
     def row_keys(self) -> list[str]:
@@ -101,6 +102,7 @@ def collect(client: MlflowClient, spec: dict) -> TableData:
                 by_row[row][column].append(value)
         table.run_ids.setdefault(row, []).append(run.info.run_id)
         table.last_update = max(table.last_update, run.info.end_time or run.info.start_time)
+        table.profiles.add(run.data.tags.get("profile", "?"))
     table.cells = {row: {c: Cell(v) for c, v in columns.items()} for row, columns in by_row.items()}
     return table
 
@@ -437,6 +439,7 @@ def index_markdown(tables: dict[str, TableData], written: list[Path], out: Path,
     from hybrid.tracking.runs import git_state
 
     newest = max((t.last_update for t in tables.values()), default=0)
+    profiles = set().union(*(t.profiles for t in tables.values()))
     date = datetime.fromtimestamp(newest / 1000, tz=timezone.utc).strftime("%Y-%m-%d") if newest else "no runs"
     lines = [
         "# reports/",
@@ -446,6 +449,7 @@ def index_markdown(tables: dict[str, TableData], written: list[Path], out: Path,
         f"- command: `{command}`",
         f"- git commit: `{git_state()['git_commit']}`",
         f"- date of the newest run used: {date}",
+        f"- profile of the runs used: {', '.join(sorted(profiles)) or 'none'}",
         "",
         "| file | what |",
         "|---|---|",
