@@ -46,7 +46,7 @@ def targets(results: dict) -> list[tuple[str, float, str, bool]]:
                 dl["train_speedup_over_naive"] >= 1.5,
             )
         )
-        share = dl["model"]["train_gflops_per_s"] / dl["matmul_fp32_gflops_per_s"]
+        share = dl["model"]["train_gflops_per_s"] / dl["model"]["matmul_fp32_gflops_per_s"]
         rows.append(("DL achieved GFLOP/s / fp32 matmul ceiling", share, "≥ 25%", share >= 0.25))
     if "rl" in results:
         rl = results["rl"]
