@@ -117,6 +117,8 @@ class StageRunner:
             predictor = self._dl_predictor(run)
             self._evaluate(run, row, predictor.predict(self.val))
             self._key_positions(predictor, run)
+            if self.data.splits["test"]:
+                self._key_positions(predictor, run, "test")
 
     def _row_dl_spline(self) -> None:
         with self._row_run("dl_spline") as run:
@@ -191,13 +193,15 @@ class StageRunner:
         run.log_artifact(checkpoint, "dl")
         return DLPredictor.from_checkpoint(checkpoint)
 
-    def _key_positions(self, predictor, run: Run) -> KeyPositions:
-        keys, stats = predictor.key_positions(self.val)
-        path = self.work_dir / "key_positions" / f"{run.run_id}_val.npz"
+    def _key_positions(self, predictor, run: Run, split: str = "val") -> KeyPositions:
+        """Raw and calibrated key positions of a split, as the artifact the RL and hybrid stages read."""
+        keys, stats = predictor.key_positions(self.data.splits[split])
+        path = self.work_dir / "key_positions" / f"{run.run_id}_{split}.npz"
         path.parent.mkdir(parents=True, exist_ok=True)
         keys.save(str(path))
         run.log_artifact(path, "key_positions")
-        run.log_metrics({f"calibration_{k}": v for k, v in stats.items()})
+        prefix = "calibration_" if split == "val" else f"{split}_calibration_"
+        run.log_metrics({f"{prefix}{k}": v for k, v in stats.items()})
         return keys
 
     def _rl_predictor(self, run: Run) -> RLPredictor:

@@ -116,13 +116,15 @@ def test_rerunning_a_finished_sweep_skips_every_row(workspace):
 
 def test_dl_table_sweep_logs_four_variants(workspace):
     train(workspace, "ablation=dl_table", "seed=0", *SMALL, "trainer.max_epochs=1", multirun=True, timeout=900)
-    _, found = runs(workspace, "dl_table", ablation="dl_table")
+    client, found = runs(workspace, "dl_table", ablation="dl_table")
     rows = {r.data.tags["row"]: r for r in found}
     assert set(rows) == {"none", "type_attr", "dir_attr_type_stack", "type_attr_dir_stack"}
     for run in rows.values():
         assert {"val_minADE", "val_minFDE", "val_MR", "val_DAC", "calibration_rectified_fraction"} <= set(
             run.data.metrics
         )
+    artifacts = {a.path for a in client.list_artifacts(rows["type_attr_dir_stack"].info.run_id, "key_positions")}
+    assert {p.rsplit("_", 1)[-1] for p in artifacts} == {"val.npz", "test.npz"}
 
 
 def test_default_command_runs_the_hybrid_stage_with_a_recording(workspace):
