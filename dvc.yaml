@@ -20,7 +20,7 @@ stages:
   dl_table:
     cmd: >-
       python -m hybrid.train -m ablation=dl_table profile=${profile} seed=${seeds}
-      && python -m hybrid.report --metrics dl_table --metrics-out metrics/dl_table.json
+      && python -m hybrid.report --metrics dl_table --metrics-out metrics/dl_table.json --profile ${profile}
     deps:
       - .cache/data
       - hybrid/dl
@@ -41,7 +41,7 @@ stages:
   rl_table:
     cmd: >-
       python -m hybrid.train -m ablation=rl_table profile=${profile} seed=${seeds}
-      && python -m hybrid.report --metrics rl_table --metrics-out metrics/rl_table.json
+      && python -m hybrid.report --metrics rl_table --metrics-out metrics/rl_table.json --profile ${profile}
     deps:
       - .cache/data
       - hybrid/rl
@@ -62,7 +62,7 @@ stages:
   reward_weights:
     cmd: >-
       python -m hybrid.train -m ablation=reward_weights profile=${profile}
-      && python -m hybrid.report --metrics reward_weights --metrics-out metrics/reward_weights.json
+      && python -m hybrid.report --metrics reward_weights --metrics-out metrics/reward_weights.json --profile ${profile}
     deps:
       - .cache/data
       - hybrid/rl
@@ -79,7 +79,7 @@ stages:
   main_table:
     cmd: >-
       python -m hybrid.train -m ablation=main_table profile=${profile} seed=${seeds}
-      && python -m hybrid.report --metrics main_table --metrics-out metrics/main_table.json
+      && python -m hybrid.report --metrics main_table --metrics-out metrics/main_table.json --profile ${profile}
     deps:
       - .cache/data
       - hybrid
@@ -91,7 +91,9 @@ stages:
       - metrics/main_table.json:
           cache: false
   report:
-    cmd: python -m hybrid.report
+    cmd: python -m hybrid.report --profile ${profile}
+    params:
+      - profile
     deps:
       - hybrid/report.py
       - ablations

@@ -1,3 +1,3 @@
 # What `dvc repro` passes to every stage as Hydra overrides. `dvc exp run -S profile=smoke` switches scale.
-profile: smoke
+profile: default
 seeds: 0,1,2

@@ -17,9 +17,15 @@ from pathlib import Path
 
 import torch
 
-from benchmarks import bench_dl, bench_rl, bench_synthetic
+from benchmarks import bench_dl, bench_rl, bench_scaling, bench_synthetic
 
-SUITES = {"synthetic": bench_synthetic.run, "dl": bench_dl.run, "rl": bench_rl.run}
+SUITES = {
+    "synthetic": bench_synthetic.run,
+    "dl": bench_dl.run,
+    "rl": bench_rl.run,
+    "scaling": bench_scaling.run,
+}
+SCALING_FIGURE = "performance_scaling.png"  # beside performance.md
 
 
 def targets(results: dict) -> list[tuple[str, float, str, bool]]:
@@ -85,8 +91,35 @@ def markdown(results: dict) -> str:
     ]
     for name, value, target, met in targets(results):
         lines.append(f"| {name} | {value:.3g} | {target} | {'yes' if met else '**no**'} |")
+    if "scaling" in results:
+        lines += scaling_markdown(results["scaling"])
     lines += ["", "## All figures", "", "```json", json.dumps(results, indent=2), "```", ""]
     return "\n".join(lines)
+
+
+def scaling_markdown(scaling: dict) -> list[str]:
+    lines = [
+        "",
+        "## Scaling",
+        "",
+        f"Fitted exponent b of cost ∝ size^b (log-log least squares; tiles {scaling['tile_spacing_m']:.0f} m apart, "
+        "see `benchmarks/bench_scaling.py`). Linear is b ≈ 1; the local graph is radius-bounded, the global "
+        "interactor is all-pairs by design.",
+        "",
+        "| curve | sizes | featurise | train step | peak memory |",
+        "|---|---|---|---|---|",
+    ]
+    for curve in ("agents", "lanes", "scenes"):
+        data = scaling[curve]
+        sizes = f"{data['points'][0]['size']} → {data['points'][-1]['size']}"
+        b = data["exponents"]
+        lines.append(
+            f"| {curve} | {sizes} | {b['featurise_ms']:.2f} | {b['train_step_ms']:.2f} "
+            f"| {b['peak_rss_mib_above_imports']:.2f} |"
+        )
+    if "figure" in scaling:
+        lines += ["", f"![scaling]({Path(scaling['figure']).name})"]
+    return lines
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -99,7 +132,8 @@ def main(argv: list[str] | None = None) -> dict:
     results: dict = {"quick": args.quick}
     for name, run in SUITES.items():
         if not args.only or name in args.only:
-            results[name] = run(quick=args.quick)
+            extra = {"figure": args.out.parent / SCALING_FIGURE} if name == "scaling" else {}
+            results[name] = run(quick=args.quick, **extra)
     results["seconds"] = time.perf_counter() - started
     results["machine"] = {
         "date": datetime.now(timezone.utc).strftime("%Y-%m-%d"),

@@ -1,17 +1,22 @@
 """RL-stage speed: the batched sub-scene VecEnv vs a per-agent gymnasium env, and PPO end to end.
 
-Both envs run the same vehicle model, observation and reward code on synthetic scenes; the per-agent
-env drives one agent per env (the other agents of its group replay a constant-velocity motion, so
-there is no sub-scene reward mixing) and is wrapped in SB3's DummyVecEnv, as a plain implementation
-would be. Prints JSON: `python -m benchmarks.bench_rl [--quick]`.
+PPO runs with the default profile's settings (`conf/profile/default.yaml`, composed by Hydra), and
+once more with the fused flash attention kernel that `SubSceneTransformer` replaces on CPU, as the
+reference for that choice (`policy.cpu_attention_kernel=auto`). Both envs run the same vehicle model,
+observation and reward code on synthetic scenes; the per-agent env drives one agent per env (the other
+agents of its group replay a constant-velocity motion, so there is no sub-scene reward mixing) and is
+wrapped in SB3's DummyVecEnv, as a plain implementation would be.
+Prints JSON: `python -m benchmarks.bench_rl [--quick]`.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import time
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -30,6 +35,7 @@ from hybrid.rl.pool import EpisodePool, build_pool
 from hybrid.rl.ppo import make_model
 from hybrid.rl.subscene import ground_truth_key_positions
 
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 NAIVE_PPO_AGENT_STEPS_PER_S = 730.0  # STACK_NOTES: SB3 PPO + cross-attention extractor over a numpy env
 DT = 0.1
 
@@ -162,10 +168,10 @@ def env_agent_steps_per_s(env: VecEnv, steps: int, repeats: int) -> float:
     return statistics.median(rates)
 
 
-def ppo_split(env: VecEnv, rl_cfg: RLConfig, seed: int) -> dict[str, float]:
+def ppo_split(env: VecEnv, rl_cfg: RLConfig, seed: int, policy_cfg: PolicyConfig | None = None) -> dict[str, float]:
     """PPO with the Transformer policy: agent-steps/s end to end and the env / inference / update split."""
     timed = TimedVecEnv(env)
-    model = make_model(timed, PolicyConfig(name="transformer"), rl_cfg, seed)
+    model = make_model(timed, policy_cfg or PolicyConfig(name="transformer"), rl_cfg, seed)
     seconds = {"collect": 0.0, "update": 0.0}
 
     def timed_call(name: str, function):
@@ -190,16 +196,22 @@ def ppo_split(env: VecEnv, rl_cfg: RLConfig, seed: int) -> dict[str, float]:
     }
 
 
+def default_profile_rl() -> RLConfig:
+    """The `rl` section of `python -m hybrid.train profile=default`."""
+    from hydra import compose, initialize_config_dir
+
+    from hybrid.config import register_configs, to_config
+
+    register_configs()
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
+        return to_config(compose("config", overrides=["profile=default"])).rl
+
+
 def run(quick: bool = False) -> dict:
-    torch.set_num_threads(RLConfig().num_threads)
+    default = default_profile_rl()
+    torch.set_num_threads(default.num_threads)
     env_cfg = EnvConfig()
-    rl_cfg = RLConfig(
-        total_timesteps=2048 if quick else 8192,
-        n_steps=64,
-        num_envs=16,
-        batch_size=256,
-        n_epochs=5,
-    )
+    rl_cfg = dataclasses.replace(default, total_timesteps=(2 if quick else 8) * default.n_steps * default.num_envs)
     pool = _pool(10 if quick else 40, env_cfg, rl_cfg)
     repeats, steps = (3, 30) if quick else (5, 60)
     results: dict[str, Any] = {"pool_groups": len(pool), "pool_agents": int(pool.num_agents.sum())}
@@ -216,6 +228,12 @@ def run(quick: bool = False) -> dict:
         runs = [ppo_split(make(pool, env_cfg, rl_cfg, rl_cfg.num_envs), rl_cfg, seed) for seed in range(ppo_repeats)]
         results[f"ppo_{name}"] = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
         results[f"ppo_{name}"]["repeats"] = ppo_repeats
+    auto_kernel = PolicyConfig(name="transformer", cpu_attention_kernel="auto")
+    fused = ppo_split(_batched(pool, env_cfg, rl_cfg, rl_cfg.num_envs), rl_cfg, 0, auto_kernel)
+    results["ppo_batched_fused_attention_kernel"] = fused
+    results["math_over_fused_attention_kernel"] = (
+        results["ppo_batched"]["agent_steps_per_s"] / fused["agent_steps_per_s"]
+    )
     results["ppo_speedup_vs_per_agent"] = (
         results["ppo_batched"]["agent_steps_per_s"] / results["ppo_per_agent"]["agent_steps_per_s"]
     )

@@ -77,15 +77,16 @@ def load_specs(directory: Path = ABLATIONS_DIR) -> list[dict]:
     return [yaml.safe_load(path.read_text()) for path in sorted(directory.glob("*.yaml"))]
 
 
-def collect(client: MlflowClient, spec: dict) -> TableData:
-    """The newest finished run of each (row, seed) of the table's ablation."""
+def collect(client: MlflowClient, spec: dict, profile: str | None = None) -> TableData:
+    """The newest finished run of each (row, seed) of the table's ablation (of one `profile`, if given)."""
     table = TableData(spec)
     experiment = client.get_experiment_by_name(spec["experiment"])
     if experiment is None:
         return table
     runs = client.search_runs(
         [experiment.experiment_id],
-        filter_string=f"tags.ablation = '{spec['name']}' and attributes.status = 'FINISHED'",
+        filter_string=f"tags.ablation = '{spec['name']}' and attributes.status = 'FINISHED'"
+        + (f" and tags.profile = '{profile}'" if profile else ""),
         max_results=50_000,
         order_by=["attributes.start_time DESC"],
     )
@@ -407,10 +408,10 @@ def download_panel(client: MlflowClient, tables: dict[str, TableData], out: Path
     return None
 
 
-def generate(out: Path, uri: str, command: str) -> list[Path]:
+def generate(out: Path, uri: str, command: str, profile: str | None = None) -> list[Path]:
     client = MlflowClient(uri)
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    tables = {spec["name"]: collect(client, spec) for spec in load_specs()}
+    tables = {spec["name"]: collect(client, spec, profile) for spec in load_specs()}
     written: list[Path] = []
     for table in tables.values():
         base = out / table.spec["report"]
@@ -480,23 +481,26 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--tracking-uri", default=None, help="defaults to $MLFLOW_TRACKING_URI or sqlite:///mlflow.db")
     parser.add_argument("--metrics", metavar="TABLE", help="only write TABLE's cells as JSON (a DVC metrics file)")
     parser.add_argument("--metrics-out", type=Path, help="where --metrics writes its JSON")
+    parser.add_argument("--profile", help="only runs of this profile (smoke, default, paper); default: any")
     args = parser.parse_args(argv)
     uri = tracking_uri(args.tracking_uri)
     if args.metrics:
-        write_metrics(args.metrics, args.metrics_out or Path("metrics") / f"{args.metrics}.json", uri)
+        out = args.metrics_out or Path("metrics") / f"{args.metrics}.json"
+        write_metrics(args.metrics, out, uri, args.profile)
         return
-    written = generate(args.out, uri, "python -m hybrid.report")
+    command = "python -m hybrid.report" + (f" --profile {args.profile}" if args.profile else "")
+    written = generate(args.out, uri, command, args.profile)
     print(f"wrote {len(written)} files into {args.out}/")
 
 
-def write_metrics(name: str, path: Path, uri: str) -> None:
+def write_metrics(name: str, path: Path, uri: str, profile: str | None = None) -> None:
     """One table's means and stds as a flat JSON: what `dvc metrics show` compares between runs."""
     specs = {spec["name"]: spec for spec in load_specs()}
     if name not in specs:
         raise SystemExit(f"unknown table {name!r}; ablations/ defines {sorted(specs)}")
-    table = collect(MlflowClient(uri), specs[name])
+    table = collect(MlflowClient(uri), specs[name], profile)
     if not table.cells:
-        raise SystemExit(f"no finished runs for table {name!r} in {uri}")
+        raise SystemExit(f"no finished runs for table {name!r} (profile {profile or 'any'}) in {uri}")
     flat = {
         f"{row}.{column}.{stat}": round(getattr(cell, stat), 6)
         for row, columns in sorted(table.cells.items())

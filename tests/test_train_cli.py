@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import rerun as rr
 from mlflow.tracking import MlflowClient
 
-REPO = Path(__file__).resolve().parents[1]
+from tests.cli import run_train
+
 VAL_KEYS = {"val_minADE", "val_minFDE", "val_MR", "val_brier_minFDE", "val_collision_rate", "val_feasible_rate"}
 SMALL = ["profile=smoke", "data.num_train=60", "data.num_val=20", "data.num_test=5"]
 
@@ -23,20 +22,8 @@ def workspace(tmp_path_factory) -> Path:
 
 
 def train(workspace: Path, *overrides: str, multirun: bool = False, timeout: int = 400) -> subprocess.CompletedProcess:
-    env = {**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{workspace / 'mlflow.db'}", "HYDRA_FULL_ERROR": "1"}
-    env.pop("HYBRID_MLFLOW_PARENT_RUN_ID", None)
-    command = [
-        sys.executable,
-        "-m",
-        "hybrid.train",
-        *(["--multirun"] if multirun else []),
-        f"hydra.run.dir={workspace / 'outputs'}",
-        f"hydra.sweep.dir={workspace / 'multirun'}",
-        f"data.cache_dir={workspace / 'data'}",
-        f"work_dir={workspace / 'stages'}",
-        *overrides,
-    ]
-    result = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
+    tracking_uri = f"sqlite:///{workspace / 'mlflow.db'}"
+    result = run_train(workspace, tracking_uri, *overrides, multirun=multirun, timeout=timeout)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-6000:]
     return result
 

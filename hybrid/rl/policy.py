@@ -9,16 +9,20 @@ encoder, and decodes it with the motion embedding as the query (Q = M_i, K/V = c
 Padded lane nodes and agents are removed with key-padding masks; one learned, never-masked "empty"
 context token keeps attention defined when a sub-scene has no lanes and no other agents.
 SB3's MlpExtractor (`net_arch`) then puts the actor and critic heads on top.
+On CPU the attention runs on PyTorch's math kernel (`policy.cpu_attention_kernel=math`): with ~17 masked
+tokens the fused flash kernel is about 1.4× slower there (benchmarks/bench_rl.py measures PPO both ways).
 """
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from typing import Any
 
 import gymnasium as gym
 import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
 from torch import nn
+from torch.nn.attention import SDPBackend, sdpa_kernel
 
 from hybrid.rl.config import PolicyConfig
 
@@ -39,11 +43,13 @@ class SubSceneTransformer(BaseFeaturesExtractor):
         num_decoder_layers: int = 2,
         feedforward_dim: int = 128,
         lane_tokens: str = "lane",
+        cpu_attention_kernel: str = "math",
     ) -> None:
         super().__init__(observation_space, features_dim=dim)
         spaces = observation_space.spaces
         self.motion_embed = _pointwise(spaces["motion"].shape[-1], dim)
         self.pool_lanes = lane_tokens == "lane"
+        self.math_kernel_on_cpu = cpu_attention_kernel == "math"
         self.node_embed = nn.Sequential(nn.Linear(spaces["lanes"].shape[-1], dim), nn.ReLU())
         self.lane_embed = nn.Linear(dim, dim)
         self.agent_embed = _pointwise(spaces["agents"].shape[-1], dim)
@@ -62,6 +68,11 @@ class SubSceneTransformer(BaseFeaturesExtractor):
         self.norm = nn.LayerNorm(dim)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        on_cpu = observations["motion"].device.type == "cpu"
+        with sdpa_kernel(SDPBackend.MATH) if on_cpu and self.math_kernel_on_cpu else nullcontext():
+            return self._forward(observations)
+
+    def _forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         motion = self.motion_embed(observations["motion"]).unsqueeze(1)  # [B, 1, d]
         nodes = self.node_embed(observations["lanes"])  # [B, Lm, P, d]
         lane_padding = observations["lanes_mask"] < 0.5  # [B, Lm]
@@ -93,7 +104,7 @@ def policy_kwargs(cfg: PolicyConfig) -> dict[str, Any]:
     """Keyword arguments of SB3's MultiInputPolicy for `policy.name` (mlp: flatten every key and concatenate)."""
     net_arch = {"pi": list(cfg.net_arch), "vf": list(cfg.net_arch)}
     if cfg.name == "mlp":
-        return {"features_extractor_class": CombinedExtractor, "net_arch": net_arch}
+        return {"features_extractor_class": CombinedExtractor, "net_arch": net_arch, "log_std_init": cfg.log_std_init}
     return {
         "features_extractor_class": SubSceneTransformer,
         "features_extractor_kwargs": {
@@ -103,6 +114,8 @@ def policy_kwargs(cfg: PolicyConfig) -> dict[str, Any]:
             "num_decoder_layers": cfg.num_decoder_layers,
             "feedforward_dim": cfg.feedforward_dim,
             "lane_tokens": cfg.lane_tokens,
+            "cpu_attention_kernel": cfg.cpu_attention_kernel,
         },
         "net_arch": net_arch,
+        "log_std_init": cfg.log_std_init,
     }

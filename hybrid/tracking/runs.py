@@ -93,9 +93,12 @@ def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
 
 
 def git_state() -> dict[str, str]:
+    """The commit of the checkout that holds this package, wherever the command was started from."""
+    source = Path(__file__).resolve().parent
+
     def git(*args: str) -> str:
         try:
-            return subprocess.run(["git", *args], capture_output=True, text=True, timeout=10).stdout.strip()
+            return subprocess.run(["git", *args], capture_output=True, text=True, timeout=10, cwd=source).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             return ""
 

@@ -16,7 +16,7 @@ from hybrid.data.scene import Scene
 from hybrid.data.sources import SPLITS, load_splits
 from hybrid.stages import Results, run_stage
 from hybrid.tracking.runs import Tracker
-from tests.reliability.conftest import REPO, TINY, TINY_RL
+from tests.cli import REPO, TINY, TINY_RL
 
 register_configs()
 

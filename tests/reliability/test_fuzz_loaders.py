@@ -32,7 +32,7 @@ from hybrid.data.sources import load_splits
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
 from hybrid.eval.config import EvalConfig
 from hybrid.eval.evaluate import evaluate
-from tests.reliability.conftest import train_command, train_env
+from tests.cli import train_command, train_env
 
 AV1_FILE = "av1/forecasting_sample/2645.csv"
 AV2_ID = "0a1e6f0a-1817-4a98-b02e-db8c9327d151"

@@ -18,7 +18,7 @@ from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.dl.train import fit
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
 from hybrid.rl.ppo import CHECKPOINT_FILE, MODEL_FILE, train_policy
-from tests.reliability.conftest import TINY, child_runs, experiment_runs, kill_group, run_train, start_train
+from tests.cli import TINY, child_runs, experiment_runs, kill_group, run_train, start_train
 from tests.rl.scenes import road_scene
 
 SEEDS = (0, 1, 2, 3)

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from mlflow.tracking import MlflowClient
 
-from tests.reliability.conftest import TINY, TINY_RL, child_runs, experiment_runs, kill_group, run_train
+from tests.cli import TINY, TINY_RL, child_runs, experiment_runs, kill_group, run_train
 
 ROWS, SEEDS = ("vanilla", "vanilla_kin"), (0,)
 SWEEP = [

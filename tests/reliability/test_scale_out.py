@@ -10,7 +10,7 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
 from hybrid.config import register_configs
-from tests.reliability.conftest import REPO, TINY, child_runs, experiment_runs, run_train
+from tests.cli import REPO, TINY, child_runs, experiment_runs, run_train
 
 register_configs()
 
