@@ -6,7 +6,8 @@ import dataclasses
 
 import numpy as np
 
-from hybrid.data.scene import NO_LANE, Agents, AgentType, DrivableArea, Lanes, Scene
+from hybrid.data.scene import Agents, AgentType, DrivableArea, Lanes, Scene
+from tests.scenes import lanes_from_centerlines
 
 LANE_WIDTH = 3.5
 
@@ -22,20 +23,15 @@ def make_lanes(
     t = np.linspace(-30, 30, num_points)
     forward = centre[:, None] + t[None, :, None] * along[:, None] - 0.5 * LANE_WIDTH * left[:, None]
     backward = centre[:, None] - t[None, :, None] * along[:, None] + 0.5 * LANE_WIDTH * left[:, None]
-    centerline = np.concatenate([forward, backward]).astype(np.float32)  # [2R, P, 2]
-    normal = np.concatenate([left, -left])[:, None]
+    centerline = np.concatenate([forward, backward])  # [2R, P, 2]
     num_lanes = 2 * num_roads
-    lanes = Lanes(
-        centerline=centerline,
-        left_boundary=(centerline + 0.5 * LANE_WIDTH * normal).astype(np.float32),
-        right_boundary=(centerline - 0.5 * LANE_WIDTH * normal).astype(np.float32),
+    lanes = lanes_from_centerlines(
+        centerline,
+        num_steps,
+        0.5 * LANE_WIDTH,
         turn_direction=rng.integers(0, 3, num_lanes).astype(np.int8),
         is_intersection=rng.random(num_lanes) < 0.3,
         traffic_light=rng.integers(0, 4, (num_lanes, num_steps)).astype(np.int8),
-        predecessors=np.full((num_lanes, 1), NO_LANE, np.int32),
-        successors=np.full((num_lanes, 1), NO_LANE, np.int32),
-        left_neighbor=np.full(num_lanes, NO_LANE, np.int32),
-        right_neighbor=np.full(num_lanes, NO_LANE, np.int32),
     )
     half_length, half_width = 31.0, LANE_WIDTH + 0.25
     corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float64) * [half_length, half_width]

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybrid.data.scene import NO_LANE, Agents, AgentType, DrivableArea, Lanes, Scene
+from hybrid.data.scene import Agents, AgentType, DrivableArea, Lanes, Scene
+from tests.scenes import lanes_from_centerlines
 
 
 def make_agents(positions: np.ndarray, dt: float, valid: np.ndarray | None = None, focal=None) -> Agents:
@@ -28,27 +29,8 @@ def make_agents(positions: np.ndarray, dt: float, valid: np.ndarray | None = Non
 
 def make_lanes(centerlines: list[np.ndarray], successors: list[list[int]], num_steps: int) -> Lanes:
     """Lanes from centerlines of equal point count, with boundaries 1.75 m to either side."""
-    centerline = np.stack([np.asarray(c, np.float64) for c in centerlines])  # [L, P, 2]
-    tangent = np.gradient(centerline, axis=1)
-    tangent /= np.linalg.norm(tangent, axis=-1, keepdims=True)
-    left = np.stack([-tangent[..., 1], tangent[..., 0]], axis=-1)
-    width = max(1, max(len(s) for s in successors))
-    links = np.full((len(centerlines), width), NO_LANE, np.int32)
-    for lane, following in enumerate(successors):
-        links[lane, : len(following)] = following
-    num_lanes = len(centerlines)
-    return Lanes(
-        centerline=centerline.astype(np.float32),
-        left_boundary=(centerline + 1.75 * left).astype(np.float32),
-        right_boundary=(centerline - 1.75 * left).astype(np.float32),
-        turn_direction=np.zeros(num_lanes, np.int8),
-        is_intersection=np.zeros(num_lanes, bool),
-        traffic_light=np.zeros((num_lanes, num_steps), np.int8),
-        predecessors=np.full((num_lanes, 1), NO_LANE, np.int32),
-        successors=links,
-        left_neighbor=np.full(num_lanes, NO_LANE, np.int32),
-        right_neighbor=np.full(num_lanes, NO_LANE, np.int32),
-    )
+    centerline = np.stack([np.asarray(c, np.float64) for c in centerlines])
+    return lanes_from_centerlines(centerline, num_steps, 1.75, successors)
 
 
 def square_area(low: float, high: float) -> DrivableArea:

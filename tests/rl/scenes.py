@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybrid.data.scene import NO_LANE, Agents, AgentType, DrivableArea, Lanes, Scene
+from hybrid.data.scene import Agents, AgentType, DrivableArea, Lanes, Scene
+from tests.scenes import lanes_from_centerlines
 
 HALF_WIDTH = 1.75
 NUM_OBSERVED = 20
@@ -21,36 +22,14 @@ def make_lanes(
     num_points: int = 11,
 ) -> Lanes:
     """Straight lanes from `segments` (start, end); links given as {lane: other lane}."""
-    start = np.array([s for s, _ in segments], np.float32)
-    end = np.array([e for _, e in segments], np.float32)
-    fraction = np.linspace(0.0, 1.0, num_points, dtype=np.float32)[None, :, None]
-    center = start[:, None] + fraction * (end - start)[:, None]
-    direction = (end - start) / np.linalg.norm(end - start, axis=-1, keepdims=True)
-    normal = np.stack([-direction[:, 1], direction[:, 0]], axis=-1)[:, None]  # left of travel
-    count = len(segments)
-    predecessors = np.full((count, 1), NO_LANE, np.int32)
-    successor_links = np.full((count, 1), NO_LANE, np.int32)
+    start = np.array([s for s, _ in segments], np.float64)
+    end = np.array([e for _, e in segments], np.float64)
+    fraction = np.linspace(0.0, 1.0, num_points)[None, :, None]
+    following = [[] for _ in segments]
     for lane, successor in (successors or {}).items():
-        successor_links[lane, 0] = successor
-        predecessors[successor, 0] = lane
-    left_neighbor = np.full(count, NO_LANE, np.int32)
-    right_neighbor = np.full(count, NO_LANE, np.int32)
-    for lane, other in (left or {}).items():
-        left_neighbor[lane], right_neighbor[other] = other, lane
-    for lane, other in (right or {}).items():
-        right_neighbor[lane], left_neighbor[other] = other, lane
-    return Lanes(
-        centerline=center,
-        left_boundary=center + HALF_WIDTH * normal,
-        right_boundary=center - HALF_WIDTH * normal,
-        turn_direction=np.zeros(count, np.int8),
-        is_intersection=np.zeros(count, bool),
-        traffic_light=np.zeros((count, num_steps), np.int8),
-        predecessors=predecessors,
-        successors=successor_links,
-        left_neighbor=left_neighbor,
-        right_neighbor=right_neighbor,
-    )
+        following[lane].append(successor)
+    centerline = start[:, None] + fraction * (end - start)[:, None]
+    return lanes_from_centerlines(centerline, num_steps, HALF_WIDTH, following, left, right)
 
 
 def make_scene(
