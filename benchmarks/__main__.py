@@ -17,13 +17,14 @@ from pathlib import Path
 
 import torch
 
-from benchmarks import bench_dl, bench_rl, bench_scaling, bench_synthetic
+from benchmarks import bench_dl, bench_pipeline, bench_rl, bench_scaling, bench_synthetic
 
 SUITES = {
     "synthetic": bench_synthetic.run,
     "dl": bench_dl.run,
     "rl": bench_rl.run,
     "scaling": bench_scaling.run,
+    "pipeline": bench_pipeline.run,
 }
 SCALING_FIGURE = "performance_scaling.png"  # beside performance.md
 
@@ -74,6 +75,10 @@ def targets(results: dict) -> list[tuple[str, float, str, bool]]:
                 rl["ppo_speedup_vs_naive_730"] >= 3,
             )
         )
+    pipeline = results.get("pipeline", {})
+    if pipeline.get("found"):
+        minutes = pipeline["total_seconds"] / 60
+        rows.append(("`python -m hybrid.train` (default profile) wall time, minutes", minutes, "≤ 20", minutes <= 20))
     return rows
 
 
@@ -93,6 +98,8 @@ def markdown(results: dict) -> str:
         lines.append(f"| {name} | {value:.3g} | {target} | {'yes' if met else '**no**'} |")
     if "scaling" in results:
         lines += scaling_markdown(results["scaling"])
+    if "pipeline" in results:
+        lines += pipeline_markdown(results["pipeline"])
     lines += ["", "## All figures", "", "```json", json.dumps(results, indent=2), "```", ""]
     return "\n".join(lines)
 
@@ -119,6 +126,24 @@ def scaling_markdown(scaling: dict) -> list[str]:
         )
     if "figure" in scaling:
         lines += ["", f"![scaling]({Path(scaling['figure']).name})"]
+    return lines
+
+
+def pipeline_markdown(pipeline: dict) -> list[str]:
+    lines = ["", "## `python -m hybrid.train` by stage", ""]
+    if not pipeline.get("found"):
+        return [*lines, f"Not reported: {pipeline['reason']} (see `benchmarks/bench_pipeline.py`)."]
+    lines += [
+        f"The newest cold default-profile job in the MLflow store (run `{pipeline['job_run_id']}`, started "
+        f"{pipeline['started']}, commit `{pipeline['git_commit'][:7]}`): {pipeline['total_seconds']:.0f} s in all.",
+        "",
+        "| row | seconds | of which training |",
+        "|---|---|---|",
+    ]
+    training = {"dl": pipeline["dl_train_seconds"], "hybrid": pipeline["rl_train_seconds"]}
+    for row, seconds in pipeline["row_seconds"].items():
+        trained = f"{training[row]:.0f} ({'DL' if row == 'dl' else 'RL'})" if row in training else ""
+        lines.append(f"| {row} | {seconds:.0f} | {trained} |")
     return lines
 
 

@@ -12,7 +12,7 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path):
     results = main(["--quick", "--out", str(out)])
 
     figures = {row["figure"]: row["value"] for row in results["targets"]}
-    assert len(figures) == 7
+    assert len(figures) == 7 + results["pipeline"]["found"]
     assert all(math.isfinite(value) and value > 0 for value in figures.values())
     rl = results["rl"]["ppo_batched"]
     assert 0.5 < rl["env_share"] + rl["inference_share"] + rl["update_share"] <= 1.0 + 1e-6
@@ -22,5 +22,6 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path):
     report = out.read_text()
     assert "| PPO end to end vs naive 730 agent-steps/s |" in report
     assert "## Scaling" in report and f"![scaling]({SCALING_FIGURE})" in report
+    assert "## `python -m hybrid.train` by stage" in report
     assert (tmp_path / SCALING_FIGURE).stat().st_size > 0
     assert not list(tmp_path.glob("*.tmp*"))
