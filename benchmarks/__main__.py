@@ -121,8 +121,7 @@ def scaling_markdown(scaling: dict) -> list[str]:
         sizes = f"{data['points'][0]['size']} → {data['points'][-1]['size']}"
         b = data["exponents"]
         lines.append(
-            f"| {curve} | {sizes} | {b['featurise_ms']:.2f} | {b['train_step_ms']:.2f} "
-            f"| {b['peak_rss_mib_above_imports']:.2f} |"
+            f"| {curve} | {sizes} | {b['featurise_ms']:.2f} | {b['train_step_ms']:.2f} | {b['peak_memory_mib']:.2f} |"
         )
     if "figure" in scaling:
         lines += ["", f"![scaling]({Path(scaling['figure']).name})"]

@@ -164,11 +164,10 @@ def run(quick: bool = False) -> dict:
     results["train_speedup_over_naive"] = (
         results["model"]["train_scenes_per_s"] / results["naive_dense"]["train_scenes_per_s"]
     )
-    print(json.dumps(results, indent=2))
     return results
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats, no paper-profile row")
-    run(parser.parse_args().quick)
+    print(json.dumps(run(parser.parse_args().quick), indent=2))

@@ -6,7 +6,9 @@ cost must grow linearly; the global interactor (all agents of a scene) is quadra
 - agents: k tiles of the map, the agents of the first n/8 tiles (8 → 128 agents, map fixed at k tiles);
 - lanes: 8 agents (one tile), the map tiled 1 → 16 times;
 - scenes: a batch of 1 → 32 copies of the base scene.
-Each point runs in a fresh subprocess, so its peak RSS (above the interpreter + imports) is its own.
+Each point runs in a fresh subprocess. Peak memory is the kernel's high-water mark of resident memory
+(VmHWM, reset through /proc/self/clear_refs) over the first featurise + training step, above the RSS
+before it; it includes the first step's one-time allocations, so small sizes flatten the exponent.
 Timed: featurisation of the batch (numpy) and one training step (forward + backward + AdamW).
 Each curve gets a least-squares exponent b of time ∝ size^b on log-log axes.
 
@@ -18,7 +20,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import resource
 import statistics
 import subprocess
 import sys
@@ -104,6 +105,21 @@ def scenes_for(curve: str, size: int) -> list:
     return [base] * size
 
 
+def _status_kib(field: str) -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(f"{field}:"):
+            return int(line.split()[1])
+    raise RuntimeError(f"/proc/self/status has no {field}")
+
+
+def peak_memory_mib(work) -> float:
+    """Peak resident memory that `work()` adds, in MiB (Linux: VmHWM reset to the current RSS first)."""
+    Path("/proc/self/clear_refs").write_text("5")
+    before = _status_kib("VmRSS")
+    work()
+    return (_status_kib("VmHWM") - before) / 1024
+
+
 def measure_point(curve: str, size: int, repeats: int) -> dict:
     """Runs in its own process: featurise + one training step for the point's batch."""
     import torch
@@ -118,7 +134,6 @@ def measure_point(curve: str, size: int, repeats: int) -> dict:
     scenes = scenes_for(curve, size)
     model = HeteroGraphTransformer(ModelConfig())
     optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    baseline_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 
     def featurised():
         return collate([(i, featurise(scene)) for i, scene in enumerate(scenes)])
@@ -130,6 +145,7 @@ def measure_point(curve: str, size: int, repeats: int) -> dict:
         loss.backward()
         optimizer.step()
 
+    peak = peak_memory_mib(lambda: train_step(featurised()))  # first: later rounds reuse the allocator's pages
     featurise_s, train_s = [], []
     for repeat in range(repeats + 1):  # the first round is the warm-up
         start = time.perf_counter()
@@ -146,7 +162,7 @@ def measure_point(curve: str, size: int, repeats: int) -> dict:
         "lanes": int(sum(len(s.lanes) for s in scenes)),
         "featurise_ms": 1e3 * statistics.median(featurise_s),
         "train_step_ms": 1e3 * statistics.median(train_s),
-        "peak_rss_mib_above_imports": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - baseline_rss) / 1024,
+        "peak_memory_mib": peak,
     }
 
 
@@ -169,7 +185,7 @@ def run(quick: bool = False, figure: Path | None = None) -> dict:
             "points": points,
             "exponents": {
                 key: exponent(sizes, [max(p[key], 1e-6) for p in points])
-                for key in ("featurise_ms", "train_step_ms", "peak_rss_mib_above_imports")
+                for key in ("featurise_ms", "train_step_ms", "peak_memory_mib")
             },
         }
     if figure is not None:
@@ -195,12 +211,10 @@ def draw(results: dict, curves: dict[str, list[int]], path: Path) -> None:
         axes[0, column].set_title(f"time vs {curve}")
         axes[0, column].set_ylabel("ms (median)")
         axes[0, column].legend(fontsize=8)
-        peak = [max(p["peak_rss_mib_above_imports"], 1e-3) for p in data["points"]]
-        axes[1, column].loglog(
-            sizes, peak, "s-", color="C2", label=f"b={data['exponents']['peak_rss_mib_above_imports']:.2f}"
-        )
+        peak = [max(p["peak_memory_mib"], 1e-3) for p in data["points"]]
+        axes[1, column].loglog(sizes, peak, "s-", color="C2", label=f"b={data['exponents']['peak_memory_mib']:.2f}")
         axes[1, column].set_title(f"peak memory vs {curve}")
-        axes[1, column].set_ylabel("peak RSS above imports, MiB")
+        axes[1, column].set_ylabel("peak resident memory added, MiB")
         axes[1, column].legend(fontsize=8)
         for row in (0, 1):
             axes[row, column].set_xlabel(
