@@ -14,6 +14,7 @@ import argparse
 import json
 from collections import defaultdict
 from datetime import datetime, timezone
+from pathlib import Path
 
 from mlflow.tracking import MlflowClient
 
@@ -30,10 +31,13 @@ def _seconds(run) -> float:
 
 def run(quick: bool = False, uri: str | None = None) -> dict:
     """`quick` changes nothing: the suite only reads the store."""
-    client = MlflowClient(tracking_uri(uri))
+    uri = tracking_uri(uri)
+    if uri.startswith("sqlite:///") and not Path(uri.removeprefix("sqlite:///")).exists():
+        return {"found": False, "reason": f"no MLflow store at {uri}"}  # opening one would create it
+    client = MlflowClient(uri)
     experiment = client.get_experiment_by_name(EXPERIMENT)
     if experiment is None:
-        return {"found": False, "reason": f"no experiment {EXPERIMENT!r} in {tracking_uri(uri)}"}
+        return {"found": False, "reason": f"no experiment {EXPERIMENT!r} in {uri}"}
     children = client.search_runs(
         [experiment.experiment_id],
         filter_string="tags.profile = 'default' and tags.stage = 'hybrid' and attributes.status = 'FINISHED'",
