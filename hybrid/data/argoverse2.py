@@ -124,6 +124,14 @@ def _agents(scenario, path: Path, num_observed: int, num_future: int) -> Agents:
     agent_of_track = np.full(len(tracks), -1)
     agent_of_track[keep] = np.arange(len(keep))
     agent, step, states = agent_of_track[track_of_state[in_window]], step[in_window], states[in_window]
+    cell = agent * num_steps + step
+    unique, counts = np.unique(cell, return_counts=True)
+    if (counts > 1).any():  # a later state would silently overwrite the earlier one
+        repeated = int(unique[np.argmax(counts > 1)])
+        track, timestep = tracks[keep[repeated // num_steps]].track_id, repeated % num_steps + first_step
+        raise DataError(
+            path, "duplicate_rows", f"columns ('track_id', 'timestep') repeat: track {track!r} at timestep {timestep}"
+        )
 
     position = np.zeros((len(keep), num_steps, 2), np.float32)
     heading = np.zeros((len(keep), num_steps), np.float32)

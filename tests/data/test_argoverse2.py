@@ -143,6 +143,12 @@ def _drop_last_step(directory: Path) -> None:
     frame.to_parquet(path)
 
 
+def _duplicate_state(directory: Path) -> None:
+    path = next(directory.glob("scenario_*.parquet"))
+    frame = pd.read_parquet(path)
+    pd.concat([frame, frame.iloc[[30]]], ignore_index=True).to_parquet(path)
+
+
 # (name, edit of the scenario directory, file the error names, problem, text the message names)
 BAD_INPUTS = [
     ("no_parquet", _remove("scenario_*.parquet"), "scenario_*.parquet", "missing_file", "found none"),
@@ -156,6 +162,7 @@ BAD_INPUTS = [
     ),
     ("truncated_map", _truncate("log_map_archive_*.json"), f"log_map_archive_{SCENARIO_ID}.json", "unreadable", "map"),
     ("nan_position", _nan_position, f"scenario_{SCENARIO_ID}.parquet", "nan_coordinates", "'position_x'"),
+    ("duplicate_state", _duplicate_state, f"scenario_{SCENARIO_ID}.parquet", "duplicate_rows", "'timestep') repeat"),
     ("wrong_horizon", _drop_last_step, f"scenario_{SCENARIO_ID}.parquet", "wrong_horizon", "'num_timestamps' is 109"),
 ]
 
