@@ -1,4 +1,8 @@
-"""The LightningModule: WTA Laplace training, val minADE/minFDE/MR, AdamW with warm-up + cosine."""
+"""The LightningModule: WTA Laplace training, val minADE/minFDE/MR, AdamW with warm-up + cosine.
+
+Its metrics are logged under `dl/`: a row run's own `val_*` metrics are the evaluation of the best
+checkpoint, and an epoch's value logged under the same name would shadow them in MLflow.
+"""
 
 from __future__ import annotations
 
@@ -41,9 +45,9 @@ class TrajectoryModule(L.LightningModule):
     def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
         losses = self.loss(batch, self(batch))
         size = len(batch.scene_ids)
-        self.log("train_loss", losses["loss"], batch_size=size, prog_bar=True, on_step=True, on_epoch=True)
-        self.log("train_regression", losses["regression"], batch_size=size, on_epoch=True)
-        self.log("train_classification", losses["classification"], batch_size=size, on_epoch=True)
+        self.log("dl/train_loss", losses["loss"], batch_size=size, prog_bar=True, on_step=True, on_epoch=True)
+        self.log("dl/train_regression", losses["regression"], batch_size=size, on_epoch=True)
+        self.log("dl/train_classification", losses["classification"], batch_size=size, on_epoch=True)
         return losses["loss"]
 
     def on_validation_epoch_start(self) -> None:
@@ -52,7 +56,7 @@ class TrajectoryModule(L.LightningModule):
     def validation_step(self, batch: Batch, batch_idx: int) -> None:
         output = self(batch)
         losses = self.loss(batch, output)
-        self.log("val_loss", losses["loss"], batch_size=len(batch.scene_ids), prog_bar=True, sync_dist=True)
+        self.log("dl/val_loss", losses["loss"], batch_size=len(batch.scene_ids), prog_bar=True, sync_dist=True)
         scored = batch.focal & batch.future_valid[:, -1]  # as hybrid.eval.evaluate scores them
         self._val_sums += accuracy_sums(
             output.location, batch.future, batch.future_valid, scored, self.trainer_cfg.miss_threshold
@@ -62,9 +66,9 @@ class TrajectoryModule(L.LightningModule):
         sums = self.trainer.strategy.reduce(self._val_sums.clone(), reduce_op="sum")
         if sums[3] == 0:  # only the sanity check sees a part of the val set without a scored agent
             return
-        self.log("val_minADE", sums[0] / sums[3], prog_bar=True)
-        self.log("val_minFDE", sums[1] / sums[3], prog_bar=True)
-        self.log("val_MR", sums[2] / sums[3])
+        self.log("dl/val_minADE", sums[0] / sums[3], prog_bar=True)
+        self.log("dl/val_minFDE", sums[1] / sums[3], prog_bar=True)
+        self.log("dl/val_MR", sums[2] / sums[3])
 
     def configure_optimizers(self) -> dict:
         decay, no_decay = [], []

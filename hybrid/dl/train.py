@@ -96,7 +96,7 @@ def fit(
     checkpoint = ModelCheckpoint(
         dirpath=out_dir / "checkpoints",
         filename="best-{epoch:03d}",
-        monitor="val_minFDE",
+        monitor="dl/val_minFDE",
         mode="min",
         save_top_k=1,
         save_last=True,

@@ -61,8 +61,10 @@ def test_fit_logs_checkpoints_and_predicts(tmp_path):
     best = fit(train, val, model_cfg, TrainerConfig(max_epochs=2, batch_size=8), 0, tmp_path, logger, 0, False)
     assert best.is_file() and (tmp_path / "checkpoints" / "last.ckpt").is_file()
     for key in ("train_loss_epoch", "val_loss", "val_minADE", "val_minFDE", "val_MR"):
-        assert len(logger.logged(key)) == 2, key
-    assert min(logger.logged("val_minFDE")) > 0
+        assert len(logger.logged(f"dl/{key}")) == 2, key
+    assert min(logger.logged("dl/val_minFDE")) > 0
+    # the row's own val_* metrics (the best checkpoint's evaluation) must not be shadowed by the last epoch's
+    assert not [key for metrics in logger.metrics for key in metrics if key.startswith("val_")]
 
     predictor = DLPredictor.from_checkpoint(best, batch_size=4)
     assert predictor.name == "dl"
