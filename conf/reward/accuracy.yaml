@@ -3,4 +3,5 @@ w_goal: 0.8
 w_smooth: 0.1
 w_collision: 0.25
 alpha: 0.6
+goal_form: key
 smooth_form: penalty

@@ -3,4 +3,5 @@ w_goal: 0.4
 w_smooth: 0.1
 w_collision: 1.0
 alpha: 0.6
+goal_form: key
 smooth_form: penalty

@@ -71,6 +71,7 @@ class RewardConfig:
     alpha: float = 0.6  # own reward vs the sub-scene mean
     goal_sigma: float = 5.0  # m, heat-map width: wide enough to shape the first steps toward a key 10 m away
     key_step_bonus: float = 3.0
+    goal_form: str = "key"  # key (the paper: heat around the current key) | interpolated (around the timed path)
     smooth_form: str = "penalty"  # penalty | literal (the paper's printed -N(a; 0, sigma))
     smooth_sigma_accel: float = 2.0  # m/s^2, scale of the longitudinal-acceleration term
     smooth_sigma_steer: float = 0.05  # rad, scale of the front-wheel-angle-increment term
@@ -82,6 +83,7 @@ class RewardConfig:
         check_range("reward.alpha", self.alpha, 0.0, 1.0)
         check_range("reward.goal_sigma", self.goal_sigma, 1e-3)
         check_range("reward.key_step_bonus", self.key_step_bonus, 1.0)
+        check_choice("reward.goal_form", self.goal_form, ("key", "interpolated"))
         check_choice("reward.smooth_form", self.smooth_form, ("penalty", "literal"))
         check_range("reward.smooth_sigma_accel", self.smooth_sigma_accel, 1e-4)
         check_range("reward.smooth_sigma_steer", self.smooth_sigma_steer, 1e-5)

@@ -221,6 +221,10 @@ class SubSceneVecEnv(VecEnv):
         self.boundary_start = pool.boundary_start[record]
         self.boundary_end = pool.boundary_end[record]
         self.boundary_valid = pool.boundary_valid[record]
+        if self.reward_cfg.goal_form == "interpolated":
+            self.goal_centre = rewards.goal_path(pool.start_position[record, member], self.keys, self.key_steps)
+        else:
+            self.goal_centre = self.keys[:, self.goal_of_step]  # [S, H, 2] the current key at each step
         self.state = vehicle.initial_state(
             pool.start_position[record, member],
             pool.start_heading[record, member],
@@ -269,9 +273,8 @@ class SubSceneVecEnv(VecEnv):
     def _reward_terms(self) -> np.ndarray:
         """[S, 3] goal, smooth and collision terms of the step that just ended (episode step `self.t`)."""
         state = self.state
-        goal_index = self.goal_of_step[self.t - 1]
         goal = rewards.goal_reward(
-            state.position, self.keys[:, goal_index], self.is_key_step[self.t - 1], self.reward_cfg
+            state.position, self.goal_centre[:, self.t - 1], self.is_key_step[self.t - 1], self.reward_cfg
         )
         smooth = rewards.smooth_reward(state.accel, state.angle_increment, self.reward_cfg)
         to_agents = rewards.min_distance_to_points(state.position, state.position[self.neighbors], self.neighbor_valid)

@@ -4,6 +4,9 @@ R_total = w1·R_goal + w2·R_smooth + w3·R_collision, then mixed α·own + (1�
 R_smooth as printed in the paper, −N(a; 0, σ), is largest in magnitude for a zero action and so
 rewards large actions; `smooth_form=penalty` (the default) uses −(1 − exp(−a²/2σ²)) instead, which
 grows with |a| and stays in [−1, 0]. `smooth_form=literal` keeps the printed form.
+R_goal as printed centres the heat map on the current key position at every step, which pays an agent
+for arriving early and waiting; `goal_form=interpolated` (a deviation, opt-in) centres it on the point
+of the start → key path where the agent should be at that step.
 """
 
 from __future__ import annotations
@@ -11,6 +14,18 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid.rl.config import RewardConfig
+
+
+def goal_path(start: np.ndarray, keys: np.ndarray, key_steps: np.ndarray) -> np.ndarray:
+    """[S, H, 2] where each agent should be after episode steps 1..H: linear in time from the start
+    position through its key positions (`goal_form=interpolated`, the time-aware heat-map centre)."""
+    waypoint_steps = np.concatenate([[0], key_steps])
+    waypoints = np.concatenate([start[:, None], keys], axis=1)  # [S, n_key + 1, 2]
+    step = np.arange(1, int(key_steps.max()) + 1)
+    after = np.searchsorted(waypoint_steps, step)  # first waypoint at or after each step
+    fraction = (step - waypoint_steps[after - 1]) / (waypoint_steps[after] - waypoint_steps[after - 1])
+    fraction = fraction[None, :, None]
+    return ((1 - fraction) * waypoints[:, after - 1] + fraction * waypoints[:, after]).astype(np.float32)
 
 
 def goal_reward(

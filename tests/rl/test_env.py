@@ -13,11 +13,11 @@ ENV = EnvConfig()
 REWARD = RewardConfig()
 
 
-def _env(scenes, num_envs=None, shuffle=False, env_cfg=ENV, seed=0):
+def _env(scenes, num_envs=None, shuffle=False, env_cfg=ENV, seed=0, reward_cfg=REWARD):
     keys = ground_truth_key_positions(scenes, RL.key_steps)
     pool = build_pool(scenes, keys, env_cfg, RL)
     count = int(pool.num_agents.sum()) if num_envs is None else num_envs
-    return SubSceneVecEnv(pool, env_cfg, REWARD, RL.key_steps, DT, count, seed=seed, shuffle=shuffle)
+    return SubSceneVecEnv(pool, env_cfg, reward_cfg, RL.key_steps, DT, count, seed=seed, shuffle=shuffle)
 
 
 def _in_space(env, observation, slot):
@@ -103,6 +103,20 @@ def test_goal_switches_after_each_key_step_and_is_boosted_there():
     np.testing.assert_allclose(goals[key_index], REWARD.key_step_bonus, rtol=1e-4)
     assert goals[key_index[0] + 1] < 0.25 < goals[key_index[1] - 1]  # the next goal is 9 m away: heat restarts low
     assert np.all(np.diff(goals[: key_index[0]]) > 0)
+
+
+def test_interpolated_goal_pays_full_heat_on_the_timed_path_and_less_for_arriving_early():
+    scene = make_scene(np.array([[10.0, 0.0]]), np.array([[10.0, 0.0]]), road_lanes())
+    on_time = _env([scene], reward_cfg=RewardConfig(goal_form="interpolated"))
+    early = _env([scene], reward_cfg=RewardConfig(goal_form="interpolated"))
+    on_time.reset(), early.reset()
+    key_index = np.array(RL.key_steps) - 1
+    for step in range(max(RL.key_steps)):
+        on_time.step(np.zeros((1, 2), np.float32))  # 10 m/s: exactly on the true future, so on the path
+        early.step(np.array([[0.0, 1.0]], np.float32))  # speeding up: ahead of the path
+        expected = REWARD.key_step_bonus if step in key_index else 1.0
+        assert on_time.last_terms[0, 0] == pytest.approx(expected, rel=1e-4)
+        assert early.last_terms[0, 0] < on_time.last_terms[0, 0]
 
 
 @pytest.mark.parametrize("kinematics", [True, False])

@@ -14,6 +14,14 @@ def test_goal_reward_is_a_gaussian_heat_boosted_at_the_key_step():
     np.testing.assert_allclose(reward.goal_reward(position, goal, True, cfg), 3.0 * heat, rtol=1e-6)
 
 
+def test_goal_path_runs_linearly_in_time_through_each_key_position():
+    start = np.array([[0.0, 0.0]])
+    keys = np.array([[[10.0, 0.0], [10.0, 10.0]]])
+    path = reward.goal_path(start, keys, np.array([10, 20]))
+    assert path.shape == (1, 20, 2)
+    np.testing.assert_allclose(path[0, [0, 4, 9, 14, 19]], [[1, 0], [5, 0], [10, 0], [10, 5], [10, 10]], atol=1e-6)
+
+
 def test_smooth_penalty_grows_with_the_action_and_literal_form_rewards_it():
     penalty = RewardConfig(smooth_form="penalty", smooth_sigma_accel=2.0, smooth_sigma_steer=0.05)
     literal = RewardConfig(smooth_form="literal", smooth_sigma_accel=2.0, smooth_sigma_steer=0.05)
