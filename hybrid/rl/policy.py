@@ -10,7 +10,8 @@ Padded lane nodes and agents are removed with key-padding masks; one learned, ne
 context token keeps attention defined when a sub-scene has no lanes and no other agents.
 SB3's MlpExtractor (`net_arch`) then puts the actor and critic heads on top.
 On CPU the attention runs on PyTorch's math kernel (`policy.cpu_attention_kernel=math`): with ~17 masked
-tokens the fused flash kernel is about 1.4× slower there (benchmarks/bench_rl.py measures PPO both ways).
+tokens the fused flash kernel makes the PPO update about 1.4× and PPO end to end about 1.25× slower
+(benchmarks/bench_rl.py measures PPO both ways).
 """
 
 from __future__ import annotations
