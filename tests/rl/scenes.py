@@ -82,3 +82,21 @@ def road_scene() -> Scene:
     start = [(30, 0), (28, 3.5), (90, -3.5), (10, 60), (5, 0)]
     velocity = [(10, 0), (10, 0), (-10, 0), (10, 0), (10, 0)]
     return make_scene(np.array(start), np.array(velocity), road_lanes())
+
+
+def speed_change_scenes(count: int, seed: int) -> list[Scene]:
+    """Single agents on lane 0 whose future speed is 0.7-1.3x the observed one: zero action misses every key."""
+    rng = np.random.default_rng(seed)
+    lanes = road_lanes()
+    scenes = []
+    for index in range(count):
+        speed, factor = rng.uniform(5.0, 12.0), rng.uniform(0.7, 1.3)
+        scene = make_scene(np.array([[rng.uniform(0.0, 20.0), 0.0]]), np.array([[speed, 0.0]]), lanes, f"s{index}")
+        elapsed = (np.arange(NUM_OBSERVED + NUM_FUTURE) - (NUM_OBSERVED - 1)) * DT
+        future = elapsed > 0
+        scene.agents.position[0, future, 0] = (
+            scene.agents.position[0, NUM_OBSERVED - 1, 0] + speed * factor * elapsed[future]
+        )
+        scene.agents.velocity[0, future, 0] = speed * factor
+        scenes.append(scene)
+    return scenes

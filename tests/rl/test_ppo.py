@@ -10,7 +10,7 @@ from hybrid.rl.policy import SubSceneTransformer
 from hybrid.rl.ppo import train_policy
 from hybrid.rl.rollout import RLPredictor
 from hybrid.rl.subscene import ground_truth_key_positions
-from tests.rl.scenes import NUM_FUTURE, make_scene, road_scene
+from tests.rl.scenes import NUM_FUTURE, make_scene, road_scene, speed_change_scenes
 
 ENV, REWARD = EnvConfig(), RewardConfig()
 TINY = RLConfig(
@@ -102,3 +102,33 @@ def test_untrained_predictor_is_seeded_and_map_free_safe():
     a, b = first.predict(scenes, keys), second.predict(scenes, keys)
     assert a.trajectories.shape == (6, 1, NUM_FUTURE, 2) and np.isfinite(a.trajectories).all()
     np.testing.assert_array_equal(a.trajectories, b.trajectories)
+
+
+@pytest.mark.slow
+def test_ppo_learns_to_match_a_changed_speed_with_the_time_aware_goal(tmp_path):
+    """The learning machinery end to end (env, policy, PPO, rollout) on a task with a known answer:
+    each agent must speed up or slow down to meet its key positions; holding speed misses them."""
+    train, val = speed_change_scenes(300, seed=1), speed_change_scenes(100, seed=2)
+    reward_cfg = RewardConfig(goal_form="interpolated", goal_sigma=2.0, w_smooth=0.0, w_collision=0.0, alpha=1.0)
+    rl_cfg = RLConfig(
+        train_fraction=1.0,
+        total_timesteps=100_000,
+        n_steps=32,
+        num_envs=64,
+        batch_size=64,
+        n_epochs=10,
+        learning_rate=3e-4,
+        num_threads=1,
+    )
+    policy_cfg = PolicyConfig(name="mlp")
+    model = train_policy(train, None, policy_cfg, ENV, reward_cfg, rl_cfg, seed=0, out_dir=tmp_path, progress=False)
+    keys = ground_truth_key_positions(val, rl_cfg.key_steps)
+    last_key = rl_cfg.key_steps[-1] - 1
+
+    def final_key_error(predictor: RLPredictor) -> float:
+        positions = predictor.rollout(val, keys).positions[:, 0, last_key]
+        return float(np.linalg.norm(positions - keys.calibrated[:, 0, -1], axis=-1).mean())
+
+    untrained = final_key_error(RLPredictor.untrained(policy_cfg, ENV, reward_cfg, rl_cfg))
+    trained = final_key_error(RLPredictor(model, policy_cfg, ENV, reward_cfg, rl_cfg))
+    assert trained < 0.9 * untrained, (trained, untrained)

@@ -22,6 +22,25 @@ def test_goal_path_runs_linearly_in_time_through_each_key_position():
     np.testing.assert_allclose(path[0, [0, 4, 9, 14, 19]], [[1, 0], [5, 0], [10, 0], [10, 5], [10, 10]], atol=1e-6)
 
 
+def test_printed_goal_pays_for_arriving_early_and_the_time_aware_goal_does_not():
+    """Key at x = 10 m at step 10: one agent moves 1 m per step, the other gets there at step 5 and waits."""
+    cfg = RewardConfig(goal_sigma=2.0)
+    key_steps = np.array([10])
+    keys = np.array([[[10.0, 0.0]]])
+    step = np.arange(1, 11, dtype=np.float64)
+    on_time = np.stack([step, np.zeros(10)], axis=-1)
+    early = np.stack([np.minimum(2 * step, 10.0), np.zeros(10)], axis=-1)
+    at_key = step == 10
+    path = reward.goal_path(np.zeros((1, 2)), keys, key_steps)[0]
+
+    def goal_return(trajectory: np.ndarray, centre: np.ndarray) -> float:
+        return float(reward.goal_reward(trajectory, centre, at_key, cfg).sum())
+
+    key_centre = np.repeat(keys[0], 10, axis=0)
+    assert goal_return(early, key_centre) > goal_return(on_time, key_centre)
+    assert goal_return(on_time, path) > goal_return(early, path)
+
+
 def test_smooth_penalty_grows_with_the_action_and_literal_form_rewards_it():
     penalty = RewardConfig(smooth_form="penalty", smooth_sigma_accel=2.0, smooth_sigma_steer=0.05)
     literal = RewardConfig(smooth_form="literal", smooth_sigma_accel=2.0, smooth_sigma_steer=0.05)
