@@ -1,11 +1,13 @@
 # The whole study: data → Table 2 → Table 3 → reward grid → Table 1 → reports/.
-# DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and lists the
-# conf files it reads as deps. Stage outputs are also cached by config hash under .cache/stages.
+# DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
+# the whole conf/ tree (a profile or a default it composes changes what every stage computes). A rerun
+# stage is cheap where nothing it uses changed: stage outputs are cached by config hash under .cache/stages.
 stages:
   data:
     cmd: python -m hybrid.data.prepare profile=${profile}
     deps:
       - hybrid/data
+      - conf/config.yaml
       - conf/data
       - conf/profile
     params:
@@ -28,10 +30,7 @@ stages:
       - hybrid/data/dataset.py
       - hybrid/eval
       - hybrid/stages.py
-      - conf/model
-      - conf/trainer
-      - conf/row
-      - conf/ablation/dl_table.yaml
+      - conf
     params:
       - profile
       - seeds
@@ -47,12 +46,7 @@ stages:
       - hybrid/rl
       - hybrid/eval
       - hybrid/stages.py
-      - conf/policy
-      - conf/env
-      - conf/reward
-      - conf/rl
-      - conf/row
-      - conf/ablation/rl_table.yaml
+      - conf
     params:
       - profile
       - seeds
@@ -68,9 +62,7 @@ stages:
       - hybrid/rl
       - hybrid/eval
       - hybrid/stages.py
-      - conf/reward
-      - conf/rl
-      - conf/ablation/reward_weights.yaml
+      - conf
     params:
       - profile
     metrics:

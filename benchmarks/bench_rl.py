@@ -69,6 +69,11 @@ class PerAgentEnv(gym.Env):
         )
         self.others_valid = (np.arange(self.env_cfg.max_agents) < pool.num_agents[r])[None]
         self.others_valid[0, self.member] = False
+        keys = pool.key_positions[r, m]  # [1, n_key, 2]
+        if self.reward_cfg.goal_form == "interpolated":
+            self.centre = rewards.goal_path(pool.start_position[r, m], keys, self.key_steps)[0]
+        else:
+            self.centre = keys[0, np.searchsorted(self.key_steps, np.arange(1, self.horizon + 1))]
         self.t = 0
         return self._observe(), {}
 
@@ -83,8 +88,11 @@ class PerAgentEnv(gym.Env):
         goal = pool.key_positions[r, self.member, goal_index][None]
         time_left = (self.key_steps[goal_index] - self.t) * DT
         position, heading, velocity = self._others()
+        target = self.centre[[min(self.t, self.horizon - 1)]]
         observation = {
-            "motion": motion_features(self.state, goal, time_left, pool.reference[[r]], self.horizon * DT, DT, cfg),
+            "motion": motion_features(
+                self.state, goal, target, time_left, pool.reference[[r]], self.horizon * DT, DT, cfg
+            ),
             "lanes": lane_features(
                 self.state,
                 pool.node_position[[r]],
@@ -107,7 +115,7 @@ class PerAgentEnv(gym.Env):
         goal_index = np.searchsorted(self.key_steps, self.t)
         at_key = self.key_steps[goal_index] == self.t
         position = self.state.position
-        goal = rewards.goal_reward(position, pool.key_positions[r, self.member, goal_index][None], at_key, cfg)
+        goal = rewards.goal_reward(position, self.centre[[self.t - 1]], at_key, cfg)
         smooth = rewards.smooth_reward(self.state.accel, self.state.angle_increment, cfg)
         to_agents = rewards.min_distance_to_points(position, self._others()[0], self.others_valid)
         to_road = rewards.min_distance_to_segments(

@@ -14,11 +14,12 @@ trainer:
 rl:
   train_fraction: 0.05
   total_timesteps: 80000
-  # a CPU-sized buffer (32 steps × 64 slots = 2048) and 2 epochs of 256-sample minibatches: 16 optimizer
-  # steps per update at 40% of the update cost of the paper's 5 epochs (1024-sample minibatches, 4 steps
-  # per update, trained worse than the untrained policy at this budget)
+  # a CPU-sized buffer (32 steps × 64 slots = 2048) and the paper's 5 epochs, in 256-sample minibatches:
+  # 40 optimizer steps per update. Vanilla PPO needs them (val minADE 2.67 with 2 epochs, 1.99 with 5;
+  # vanilla_kin, seed 0); the Transformer policy learns with either (1.22, 1.14), and 128-sample minibatches
+  # (1.00) cost it about 1.5× the update time
   n_steps: 32
   num_envs: 64
   batch_size: 256
-  n_epochs: 2
+  n_epochs: 5
   learning_rate: 3.0e-4

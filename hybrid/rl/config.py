@@ -69,9 +69,13 @@ class RewardConfig:
     w_smooth: float = 0.1
     w_collision: float = 0.5
     alpha: float = 0.6  # own reward vs the sub-scene mean
-    goal_sigma: float = 5.0  # m, heat-map width: wide enough to shape the first steps toward a key 10 m away
+    # m, heat-map width: the time-aware centre starts on the agent, so it can be narrow (goal_form=key, the
+    # paper's, needs ~5 m to shape the first steps toward a key 10 m away)
+    goal_sigma: float = 2.0
     key_step_bonus: float = 3.0
-    goal_form: str = "key"  # key (the paper: heat around the current key) | interpolated (around the timed path)
+    # interpolated (heat around the timed start → key path, README "Deviations") | key (the paper's as printed:
+    # heat around the current key at every step)
+    goal_form: str = "interpolated"
     smooth_form: str = "penalty"  # penalty | literal (the paper's printed -N(a; 0, sigma))
     smooth_sigma_accel: float = 2.0  # m/s^2, scale of the longitudinal-acceleration term
     smooth_sigma_steer: float = 0.05  # rad, scale of the front-wheel-angle-increment term

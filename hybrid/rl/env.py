@@ -7,8 +7,12 @@ the auto-reset samples a fresh packing from the pool for every slot at once. Eac
 its key positions in order; the goal switches to the next one after each key step.
 
 Observation (gymnasium Dict, everything in the agent's frame and divided by fixed scales):
-  motion      (v, a_long, δ, yaw rate, s_goal, d_goal, time left to the goal, cos θ, sin θ, x, y), with
-              θ, x, y relative to the sub-scene frame (its first agent at the current step);
+  motion      (v, a_long, δ, yaw rate, s_goal, d_goal, time left to the goal, cos θ, sin θ, x, y,
+              s_target, d_target), with θ, x, y relative to the sub-scene frame (its first agent at the
+              current step) and (s_target, d_target) the offset to the heat-map centre the next step is
+              scored against (the current key for `goal_form=key`; the point of the timed path for
+              `interpolated`, which the paper's M_i does not show: without it the reward depends on
+              where the agent started, which it cannot see);
   lanes       [lane, node] (x, y, traffic direction, left/right boundary offset, passable), + lanes_mask
               (one flag per lane: a lane's nodes are all real or all padding);
   agents      the other agents of the group (x, y, cos Δθ, sin Δθ, Δvx, Δvy), + agents_mask.
@@ -29,7 +33,7 @@ from hybrid.rl import vehicle
 from hybrid.rl.config import EnvConfig, RewardConfig
 from hybrid.rl.pool import EpisodePool
 
-MOTION_FEATURES = 11
+MOTION_FEATURES = 13
 LANE_FEATURES = 7
 AGENT_FEATURES = 6
 REWARD_TERMS = ("goal", "smooth", "collision")
@@ -111,15 +115,18 @@ def agent_features(
 def motion_features(
     state: vehicle.VehicleState,
     goal: np.ndarray,
+    target: np.ndarray,
     time_left: float,
     reference: np.ndarray,
     horizon_time: float,
     dt: float,
     cfg: EnvConfig,
 ) -> np.ndarray:
-    """[S, MOTION_FEATURES] the agent's own motion state and its current goal (see the module docstring)."""
+    """[S, MOTION_FEATURES] the agent's own motion state, its current key goal and the heat-map centre
+    `target` of the next step (see the module docstring)."""
     cos, sin = np.cos(state.heading), np.sin(state.heading)
     goal_local = _to_frame(goal - state.position, cos, sin) / cfg.position_scale
+    target_local = _to_frame(target - state.position, cos, sin) / (cfg.max_speed * dt)  # one step at top speed
     ref_cos, ref_sin = np.cos(reference[:, 2]), np.sin(reference[:, 2])
     position = _to_frame(state.position - reference[:, :2], ref_cos, ref_sin) / cfg.position_scale
     heading = state.heading - reference[:, 2]
@@ -140,6 +147,7 @@ def motion_features(
             np.cos(heading)[:, None],
             np.sin(heading)[:, None],
             position,
+            target_local,
         ],
         axis=-1,
     ).astype(np.float32)
@@ -243,6 +251,7 @@ class SubSceneVecEnv(VecEnv):
         state, cfg = self.state, self.env_cfg
         goal_index = self.goal_of_step[min(self.t, self.horizon - 1)]
         goal = self.keys[:, goal_index]
+        target = self.goal_centre[:, min(self.t, self.horizon - 1)]  # what the next step is scored against
         time_left = (self.key_steps[goal_index] - self.t) * self.dt
         horizon_time = self.horizon * self.dt
         lanes = lane_features(
@@ -263,7 +272,7 @@ class SubSceneVecEnv(VecEnv):
             cfg,
         )
         return {
-            "motion": motion_features(state, goal, time_left, self.reference, horizon_time, self.dt, cfg),
+            "motion": motion_features(state, goal, target, time_left, self.reference, horizon_time, self.dt, cfg),
             "lanes": lanes,
             "lanes_mask": self.lane_valid.astype(np.float32),
             "agents": agents,

@@ -1,4 +1,5 @@
-"""Policies for SB3's MultiInputPolicy: vanilla (flattened MLP) and the paper's Transformer extractor.
+"""Policies for SB3's MultiInputPolicy: vanilla (an MLP over the flattened observation) and the paper's
+Transformer extractor.
 
 The Transformer extractor embeds the motion state M_i, every lane node N_p and every other agent with
 pointwise linear layers (1×1 convolutions), encodes the context (lanes + agents) with a Transformer
@@ -16,12 +17,13 @@ tokens the fused flash kernel makes the PPO update about 1.4× and PPO end to en
 
 from __future__ import annotations
 
+import math
 from contextlib import nullcontext
 from typing import Any
 
 import gymnasium as gym
 import torch
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 from torch.nn.attention import SDPBackend, sdpa_kernel
 
@@ -101,11 +103,45 @@ class SubSceneTransformer(BaseFeaturesExtractor):
         return self.norm(decoded[:, 0])
 
 
+class KeyWiseMLP(BaseFeaturesExtractor):
+    """Vanilla PPO's first layer: each observation group (motion, lanes + mask, agents + mask) flattened
+    and embedded by its own linear layer + ReLU, then concatenated; output [B, 3·dim].
+
+    SB3's CombinedExtractor (everything flattened into one vector) leaves the 13 motion numbers, the goal
+    among them, 2% of the ~530 inputs: its critic's explained variance went negative and the trained
+    policy ended worse than its initialisation (val minADE 3.56 vs 2.47, vanilla_kin, seed 0; key-wise
+    2.21 vs 2.50)."""
+
+    groups = (("motion",), ("lanes", "lanes_mask"), ("agents", "agents_mask"))
+
+    def __init__(self, observation_space: gym.spaces.Dict, dim: int = 64) -> None:
+        super().__init__(observation_space, features_dim=dim * len(self.groups))
+        spaces = observation_space.spaces
+        self.embed = nn.ModuleList(
+            nn.Sequential(nn.Linear(sum(math.prod(spaces[key].shape) for key in keys), dim), nn.ReLU())
+            for keys in self.groups
+        )
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        return torch.cat(
+            [
+                embed(torch.cat([observations[key].flatten(1) for key in keys], dim=1))
+                for embed, keys in zip(self.embed, self.groups, strict=True)
+            ],
+            dim=1,
+        )
+
+
 def policy_kwargs(cfg: PolicyConfig) -> dict[str, Any]:
-    """Keyword arguments of SB3's MultiInputPolicy for `policy.name` (mlp: flatten every key and concatenate)."""
+    """Keyword arguments of SB3's MultiInputPolicy for `policy.name`."""
     net_arch = {"pi": list(cfg.net_arch), "vf": list(cfg.net_arch)}
     if cfg.name == "mlp":
-        return {"features_extractor_class": CombinedExtractor, "net_arch": net_arch, "log_std_init": cfg.log_std_init}
+        return {
+            "features_extractor_class": KeyWiseMLP,
+            "features_extractor_kwargs": {"dim": cfg.dim},
+            "net_arch": net_arch,
+            "log_std_init": cfg.log_std_init,
+        }
     return {
         "features_extractor_class": SubSceneTransformer,
         "features_extractor_kwargs": {

@@ -90,9 +90,9 @@ def test_collision_with_agents_and_road_boundary():
     np.testing.assert_array_equal(collision, [-1.0, -1.0, -1.0, 0.0])
 
 
-def test_goal_switches_after_each_key_step_and_is_boosted_there():
+def test_printed_goal_switches_after_each_key_step_and_is_boosted_there():
     scene = make_scene(np.array([[10.0, 0.0]]), np.array([[10.0, 0.0]]), road_lanes())
-    env = _env([scene])
+    env = _env([scene], reward_cfg=RewardConfig(goal_form="key", goal_sigma=5.0))
     env.reset()
     goals = []
     for _ in range(max(RL.key_steps)):
@@ -117,6 +117,18 @@ def test_interpolated_goal_pays_full_heat_on_the_timed_path_and_less_for_arrivin
         expected = REWARD.key_step_bonus if step in key_index else 1.0
         assert on_time.last_terms[0, 0] == pytest.approx(expected, rel=1e-4)
         assert early.last_terms[0, 0] < on_time.last_terms[0, 0]
+
+
+@pytest.mark.parametrize(("goal_form", "metres_ahead"), [("interpolated", 1.0), ("key", 10.0)])
+def test_motion_state_shows_the_heat_map_centre_the_next_step_is_scored_against(goal_form, metres_ahead):
+    scene = make_scene(np.array([[10.0, 0.0]]), np.array([[10.0, 0.0]]), road_lanes())
+    env = _env([scene], reward_cfg=RewardConfig(goal_form=goal_form))
+    step_scale = ENV.max_speed * DT
+    observation = env.reset()
+    np.testing.assert_allclose(observation["motion"][0, 11:13], [metres_ahead / step_scale, 0.0], atol=1e-5)
+    observation, _, _, _ = env.step(np.zeros((1, 2), np.float32))  # 10 m/s: 1 m along the true future
+    ahead = 1.0 if goal_form == "interpolated" else metres_ahead - 1.0
+    np.testing.assert_allclose(observation["motion"][0, 11:13], [ahead / step_scale, 0.0], atol=1e-5)
 
 
 @pytest.mark.parametrize("kinematics", [True, False])
