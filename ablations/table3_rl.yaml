@@ -5,8 +5,9 @@ title: "Table 3: the RL stage (sub-scenes from ground-truth key positions)"
 experiment: rl_table
 report: table3_rl
 command: python -m hybrid.train -m ablation=rl_table
-columns: [minADE, minFDE, MR, DAC, collision_rate, feasible_rate, goal_reach_rate]
-lower_is_better: [minADE, minFDE, MR, collision_rate]
+# untrained_minADE: the same rollouts with the policy's initial weights (training must beat it)
+columns: [minADE, untrained_minADE, minFDE, MR, DAC, collision_rate, feasible_rate, goal_reach_rate]
+lower_is_better: [minADE, untrained_minADE, minFDE, MR, collision_rate]
 rows:
   - key: vanilla
     label: Vanilla-PPO

@@ -108,9 +108,9 @@ def collect(client: MlflowClient, spec: dict, profile: str | None = None) -> Tab
     return table
 
 
-def format_cell(cell: Cell | None) -> str:
+def format_cell(cell: Cell | None, row_has_runs: bool = False) -> str:
     if cell is None:
-        return "missing"
+        return "—" if row_has_runs else "missing"
     spread = f" ± {cell.std:.3f}" if cell.n > 1 else ""
     return f"{cell.mean:.3f}{spread} (n={cell.n})"
 
@@ -128,7 +128,7 @@ def markdown_table(table: TableData) -> str:
         cells = [table.label(row)]
         for column in spec["columns"]:
             ours = table.cells.get(row, {}).get(column)
-            cells.append(format_cell(ours))
+            cells.append(format_cell(ours, row in table.run_ids))
             if any(table.paper(r, column) is not None for r in table.row_keys):
                 paper = table.paper(row, column)
                 cells.append("—" if paper is None else f"{paper:.3f}")
@@ -136,7 +136,8 @@ def markdown_table(table: TableData) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
-        "Cells are mean ± sample std over seeds (n = number of seeds); `missing` means no finished run.",
+        "Cells are mean ± sample std over seeds (n = number of seeds); `missing` means no finished run, "
+        "— a metric the row does not log.",
     ]
     return "\n".join(lines) + "\n"
 
@@ -157,7 +158,10 @@ def latex_table(table: TableData) -> str:
         for column in columns:
             ours = table.cells.get(row, {}).get(column)
             paper = table.paper(row, column)
-            text = "missing" if ours is None else f"{ours.mean:.3f}$\\pm${ours.std:.3f}"
+            if ours is None:
+                text = "--" if row in table.run_ids else "missing"
+            else:
+                text = f"{ours.mean:.3f}$\\pm${ours.std:.3f}"
             if paper is not None:
                 text += f" ({paper:.3f})"
             cells.append(text)
@@ -189,10 +193,15 @@ def compare(table: TableData, better: str, worse: str, column: str) -> tuple[str
     b = table.cells.get(worse, {}).get(column)
     if a is None or b is None:
         return "inconclusive", f"{column}: {better} or {worse} missing"
+    return compare_cells(a, b, column, f"{column}: {better}", worse)
+
+
+def compare_cells(a: Cell, b: Cell, column: str, label_a: str, label_b: str) -> tuple[str, str]:
+    """The rule of `compare` on two cells of `column` (lower is better unless HIGHER_IS_BETTER)."""
     sign = 1.0 if column in HIGHER_IS_BETTER else -1.0
     gain = sign * (a.mean - b.mean)
     spread = max(a.std, b.std)
-    evidence = f"{column}: {better} {a.mean:.3f}±{a.std:.3f} vs {worse} {b.mean:.3f}±{b.std:.3f} (n={a.n},{b.n})"
+    evidence = f"{label_a} {a.mean:.3f}±{a.std:.3f} vs {label_b} {b.mean:.3f}±{b.std:.3f} (n={a.n},{b.n})"
     if min(a.n, b.n) < 2:
         return "inconclusive", evidence + "; fewer than 2 seeds"
     if gain > spread:
@@ -253,6 +262,7 @@ def claims(tables: dict[str, TableData], curves: dict[str, list[np.ndarray]]) ->
         )
         out.append(training_speed_claim(curves))
         out.append(generalisation_claim(rl))
+        out.append(learning_check(rl))
     main = tables.get("main_table")
     if main is not None:
         pairs = [compare(main, "hybrid", "dl", "DAC"), compare(main, "hybrid", "dl", "collision_rate")]
@@ -299,6 +309,28 @@ def generalisation_claim(rl: TableData) -> Verdict:
         verdict,
         "the paper's row beats the cubic spline through the same val key positions on minADE, beyond the seed spread",
         evidence,
+    )
+
+
+def learning_check(rl: TableData) -> Verdict:
+    """Not a claim of the paper, the precondition of all of them: training must improve on the policy's own
+    initialisation (`untrained_minADE`, the same rollouts with the untrained weights; ≈ holding speed and steering)."""
+    verdicts, evidence = [], []
+    for row in ("vanilla", "vanilla_kin", "transformer", "transformer_kin"):
+        trained = rl.cells.get(row, {}).get("minADE")
+        initial = rl.cells.get(row, {}).get("untrained_minADE")
+        if trained is None or initial is None:
+            verdicts.append("inconclusive")
+            evidence.append(f"{row}: missing")
+            continue
+        verdict, text = compare_cells(trained, initial, "minADE", f"{row}: trained", "untrained")
+        verdicts.append(verdict)
+        evidence.append(text)
+    return Verdict(
+        "RL (our check): every trained policy beats its own untrained initialisation",
+        combine(verdicts),
+        "val minADE, each Table 3 row, trained vs untrained: a difference in means larger than the larger seed std",
+        "; ".join(evidence),
     )
 
 

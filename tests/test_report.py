@@ -16,6 +16,7 @@ def _log_rl_table(uri: str) -> None:
             with tracker.row_run(row, {"ablation": "rl_table", "seed": str(seed)}, {}, "") as run:
                 run.log_metrics({"val_minADE": mean + 0.01 * seed, "val_minFDE": 2 * mean})
                 if row != "spline":
+                    run.log_metrics({"val_untrained_minADE": 0.85 + 0.01 * seed})
                     for step in range(5):
                         reward = (0.2 if row.endswith("_kin") else 0.1) * step + 0.01 * seed
                         run.log_metrics({report.REWARD_CURVE_KEY: reward}, step=step * 100)
@@ -38,6 +39,10 @@ def test_tables_claims_and_figures_from_mlflow(tmp_path):
     claims = (out / "claims.md").read_text()
     assert "| RL: the kinematic model improves accuracy | **inconclusive** |" in claims  # transformer_kin missing
     assert "| RL: Transformer PPO beats vanilla (MLP) PPO | **inconclusive** |" in claims
+    # vanilla (0.9) trains worse than its initialisation (0.85), vanilla_kin (0.7) better, transformer_kin missing
+    learning = next(line for line in claims.splitlines() if "beats its own untrained initialisation" in line)
+    assert "**not replicated**" in learning and "vanilla_kin: trained 0.710±0.010 vs untrained 0.860±0.010" in learning
+    assert "| Cubic spline through the key positions (reference) | 0.760 ± 0.010 (n=3) | — |" in table
     assert (out / "figures" / "rl_training_curves.png").stat().st_size > 1000
     assert (out / "figures" / "table3_rl_minADE.png").exists()
     assert "claims.md" in (out / "README.md").read_text()
