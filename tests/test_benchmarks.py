@@ -1,10 +1,20 @@
-"""The benchmarks' smoke mode (`python -m benchmarks --quick`) runs end to end and reports every figure."""
+"""The benchmarks' smoke mode (`python -m benchmarks --quick`) runs end to end and reports every figure,
+and the per-agent reference env computes what the batched env computes."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+import pytest
+
 from benchmarks.__main__ import SCALING_FIGURE, main
+from benchmarks.bench_rl import DT, PerAgentEnv
+from hybrid.rl.config import EnvConfig, RewardConfig, RLConfig
+from hybrid.rl.env import SubSceneVecEnv
+from hybrid.rl.pool import build_pool
+from hybrid.rl.subscene import ground_truth_key_positions
+from tests.rl.scenes import make_scene, road_lanes
 
 
 def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkeypatch):
@@ -29,3 +39,22 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
     assert "## `python -m hybrid.train` by stage" in report
     assert (tmp_path / SCALING_FIGURE).stat().st_size > 0
     assert not list(tmp_path.glob("*.tmp*")) and not (tmp_path / "absent.db").exists()
+
+
+@pytest.mark.parametrize("goal_form", ["interpolated", "key"])
+def test_per_agent_reference_env_matches_the_batched_env_on_a_lone_agent(goal_form):
+    """The speed comparison is fair only if both envs compute the same thing; a lone agent has no mates to
+    replay, so observations and rewards must agree step for step."""
+    scene = make_scene(np.array([[0.0, 0.0]]), np.array([[8.0, 0.5]]), road_lanes())
+    env_cfg, rl_cfg, reward_cfg = EnvConfig(), RLConfig(), RewardConfig(goal_form=goal_form)
+    pool = build_pool([scene], ground_truth_key_positions([scene], rl_cfg.key_steps), env_cfg, rl_cfg)
+    batched = SubSceneVecEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, DT, 1, seed=0, shuffle=False)
+    single = PerAgentEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, seed=0)
+    observation, (reference, _) = batched.reset(), single.reset()
+    actions = np.random.default_rng(0).uniform(-1, 1, (max(rl_cfg.key_steps), 2)).astype(np.float32)
+    for action in actions:
+        for key, value in reference.items():
+            np.testing.assert_allclose(observation[key][0], value, atol=1e-5, err_msg=key)
+        observation, reward, _, _ = batched.step(action[None])
+        reference, reference_reward, _, _, _ = single.step(action)
+        assert reward[0] == pytest.approx(reference_reward, abs=1e-5)
