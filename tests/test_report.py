@@ -42,7 +42,9 @@ def test_tables_claims_and_figures_from_mlflow(tmp_path):
     # vanilla (0.9) trains worse than its initialisation (0.85), vanilla_kin (0.7) better, transformer_kin missing
     learning = next(line for line in claims.splitlines() if "beats its own untrained initialisation" in line)
     assert "**not replicated**" in learning and "vanilla_kin: trained 0.710±0.010 vs untrained 0.860±0.010" in learning
-    assert "| Cubic spline through the key positions (reference) | 0.760 ± 0.010 (n=3) | — |" in table
+    # the spline logs no untrained_minADE: "—" after minFDE's paper and Δ columns, not "missing"
+    spline = next(line for line in table.splitlines() if line.startswith("| Cubic spline"))
+    assert "| 1.500 ± 0.000 (n=3) | — | — | — |" in spline and "missing" not in spline
     assert (out / "figures" / "rl_training_curves.png").stat().st_size > 1000
     assert (out / "figures" / "table3_rl_minADE.png").exists()
     assert "claims.md" in (out / "README.md").read_text()
