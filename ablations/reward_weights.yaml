@@ -6,5 +6,4 @@ experiment: reward_weights
 report: reward_weights
 command: python -m hybrid.train -m ablation=reward_weights
 columns: [minADE, minFDE, MR, collision_rate, feasible_rate, goal_reach_rate]
-lower_is_better: [minADE, minFDE, MR, collision_rate]
 rows_from_runs: true   # the grid's rows are whatever `row` tags the sweep logged, e.g. w0.6-0.1-0.5_a0.6

@@ -7,7 +7,6 @@ experiment: main_table
 report: table1_main
 command: python -m hybrid.train -m ablation=main_table
 columns: [minADE, minFDE, MR, DAC, brier_minFDE, collision_rate, feasible_rate]
-lower_is_better: [minADE, minFDE, MR, brier_minFDE, collision_rate]
 rows:
   - {key: cv, label: Constant velocity}
   - {key: lane_follow, label: Lane-following}

@@ -5,7 +5,6 @@ experiment: dl_table
 report: table2_dl_heterogeneity
 command: python -m hybrid.train -m ablation=dl_table
 columns: [minADE, minFDE, MR, DAC]
-lower_is_better: [minADE, minFDE, MR]
 rows:
   - key: none
     label: "attr / · stack /"

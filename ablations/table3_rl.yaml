@@ -7,7 +7,6 @@ report: table3_rl
 command: python -m hybrid.train -m ablation=rl_table
 # untrained_minADE: the same rollouts with the policy's initial weights (training must beat it)
 columns: [minADE, minFDE, untrained_minADE, MR, DAC, collision_rate, feasible_rate, goal_reach_rate]
-lower_is_better: [minADE, untrained_minADE, minFDE, MR, collision_rate]
 rows:
   - key: vanilla
     label: Vanilla-PPO
