@@ -29,11 +29,13 @@ from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
 from hybrid.rl.rollout import RLPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
-from hybrid.tracking.runs import Run, Tracker, git_state
+from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state
 
 log = logging.getLogger(__name__)
 
 Results = dict[str, dict[str, float]]
+# rows that read nothing of the job's model, policy or reward: one run per sweep and seed serves every job
+REFERENCE_ROWS = ("cv", "lane_follow", "spline")
 
 
 def config_hash(*sections: object) -> str:
@@ -80,20 +82,36 @@ class StageRunner:
         self.results: Results = {}
         config = dataclasses.asdict(cfg)
         config.pop("tracking")
-        self.config_hash = config_hash(config, git_state()["git_commit"])
+        self.commit = git_state()["git_commit"]
+        self.job_hash = config_hash(config, self.commit)
+        self.row_hash = self.job_hash  # of the row being run: what its child run is tagged with
 
     # ---- rows -------------------------------------------------------------------------------
     def run(self) -> Results:
-        """Each row of the stage, skipping rows whose finished run (same config hash) is already in MLflow."""
+        """Each row of the stage, skipping rows whose finished run (same config hash) is already in MLflow,
+        and reference rows that another job of this sweep already ran."""
         for kind in self.cfg.stage.rows:
             name = self._row_name(kind)
-            finished = self.tracker.finished_row(name, self.config_hash) if self.cfg.tracking.skip_finished else None
+            self.row_hash = self._row_config_hash(kind)
+            finished = self.tracker.finished_row(
+                name, self.row_hash, this_parent_only=not self.cfg.tracking.skip_finished
+            )
             if finished is not None:
-                log.info("row %s: a finished run with config hash %s exists; skipping", name, self.config_hash)
+                log.info("row %s: a finished run with config hash %s exists; reusing its metrics", name, self.row_hash)
                 self.results[name] = finished
                 continue
             getattr(self, f"_row_{kind}")()
         return self.results
+
+    def _row_config_hash(self, kind: str) -> str:
+        """A reference row's hash covers only what it reads (data, seed, evaluation, its own settings),
+        so the jobs of a sweep that differ elsewhere find its one run; any other row hashes the whole job."""
+        cfg = self.cfg
+        if kind in ("cv", "lane_follow"):
+            return config_hash(kind, cfg.data, cfg.eval, cfg.model.num_modes, cfg.seed, self.commit)
+        if kind == "spline":
+            return config_hash(kind, cfg.data, cfg.eval, cfg.rl.key_steps, cfg.seed, self.commit)
+        return self.job_hash
 
     def _row_name(self, kind: str) -> str:
         if kind == "dl":
@@ -277,15 +295,24 @@ class StageRunner:
         """A child run for `row`, holding the dataset card beside the resolved config."""
         cfg = self.cfg
         tags = {
-            "ablation": str(cfg.tracking.ablation),
             "stage": cfg.stage.name,
             "profile": cfg.profile_name,
-            "seed": str(cfg.seed),
             "data": cfg.data.name,
             "data_manifest": self.data.manifest_hash,
-            "config_hash": self.config_hash,
+            "config_hash": self.row_hash,
         }
-        with self.tracker.row_run(row, tags, dataclasses.asdict(cfg), self.config_yaml) as run:
+        if cfg.tracking.ablation is not None:
+            tags["ablation"] = cfg.tracking.ablation
+        params = dataclasses.asdict(cfg)
+        params.pop("row_name")  # the row is the `row` tag; the override names a DL/RL row, not every row
+        dataset = dataset_input(
+            name=cfg.data.name,
+            digest=self.data.manifest_hash,
+            source=str(Path(cfg.data.root).resolve() if cfg.data.root else self.data.cache_dir.resolve()),
+            profile={f"{split}_scenes": len(scenes) for split, scenes in self.data.splits.items()},
+            context="val",
+        )
+        with self.tracker.row_run(row, cfg.seed, tags, params, self.config_yaml, dataset) as run:
             for path in card_files(self.data):
                 run.log_artifact(path, "dataset_card")
             yield run

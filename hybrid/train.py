@@ -7,7 +7,6 @@ import os
 
 import hydra
 import torch
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
@@ -15,21 +14,26 @@ from rich.table import Table
 from hybrid.config import Config, register_configs, to_config
 from hybrid.stages import Results, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
-from hybrid.tracking.runs import Tracker, tracking_uri
+from hybrid.tracking.runs import (
+    HEADLINE_METRICS,
+    Tracker,
+    recording_runs,
+    run_name,
+    tracking_uri,
+    where_to_look,
+)
 
 log = logging.getLogger(__name__)
 register_configs()
-
-TABLE_COLUMNS = ("minADE", "minFDE", "MR", "brier_minFDE", "DAC", "collision_rate", "feasible_rate")
 
 
 def print_results(results: Results, title: str) -> None:
     table = Table(title=title)
     table.add_column("row")
-    for column in TABLE_COLUMNS:
+    for column in HEADLINE_METRICS:
         table.add_column(column, justify="right")
     for row, metrics in results.items():
-        cells = [f"{metrics[f'val_{c}']:.3f}" if f"val_{c}" in metrics else "—" for c in TABLE_COLUMNS]
+        cells = [f"{metrics[f'val_{c}']:.3f}" if f"val_{c}" in metrics else "—" for c in HEADLINE_METRICS]
         table.add_row(row, *cells)
     Console(width=150).print(table)
 
@@ -58,6 +62,14 @@ def train_dl_as_ddp_worker(config: Config) -> None:
     )  # the same out_dir as StageRunner._dl_predictor: the ranks share checkpoints
 
 
+def parent_tags(config: Config) -> dict[str, str]:
+    """The tags of a single job's own parent run (a sweep's parent is tagged by its callback)."""
+    tags = {"stage": config.stage.name, "profile": config.profile_name, "seed": str(config.seed)}
+    if config.tracking.ablation is not None:
+        tags["ablation"] = config.tracking.ablation
+    return tags
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
@@ -66,8 +78,13 @@ def main(cfg: DictConfig) -> None:
         train_dl_as_ddp_worker(config)
         return
     uri = tracking_uri(config.tracking.uri)
-    hydra_cfg = HydraConfig.get()
-    tracker = Tracker(uri, config.tracking.experiment, os.environ.get(PARENT_RUN_ENV), hydra_cfg.job.name)
+    tracker = Tracker(
+        uri,
+        config.tracking.experiment,
+        os.environ.get(PARENT_RUN_ENV),
+        run_name(f"{config.stage.name}-stage", config.seed),
+        parent_tags(config),
+    )
     failed = True
     try:
         results = run_stage(config, OmegaConf.to_yaml(cfg), tracker)
@@ -78,6 +95,9 @@ def main(cfg: DictConfig) -> None:
         results,
         f"{config.stage.name} · {config.data.name} · profile={config.profile_name} · seed={config.seed}",
     )
+    if tracker.owns_parent:  # a sweep's callback says where to look once, after its last job
+        recordings = recording_runs(tracker.client, tracker.experiment_id, tracker.parent.run_id)
+        print(where_to_look(uri, tracker.experiment, tracker.parent.run_id, recordings))
 
 
 if __name__ == "__main__":

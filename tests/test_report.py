@@ -9,11 +9,11 @@ from hybrid.tracking.runs import Tracker
 
 
 def _log_rl_table(uri: str) -> None:
-    tracker = Tracker(uri, "rl_table", None, "sweep")
+    tracker = Tracker(uri, "rl_table", None, "rl_table-sweep", {"ablation": "rl_table"})
     means = {"vanilla": 0.9, "vanilla_kin": 0.7, "transformer": 0.8, "spline": 0.75}  # transformer_kin missing
     for seed in range(3):
         for row, mean in means.items():
-            with tracker.row_run(row, {"ablation": "rl_table", "seed": str(seed)}, {}, "") as run:
+            with tracker.row_run(row, seed, {"ablation": "rl_table"}, {}, "") as run:
                 run.log_metrics({"val_minADE": mean + 0.01 * seed, "val_minFDE": 2 * mean})
                 if row != "spline":
                     run.log_metrics({"val_untrained_minADE": 0.85 + 0.01 * seed})

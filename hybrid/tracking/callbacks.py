@@ -10,7 +10,21 @@ from mlflow.entities import RunStatus
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig
 
-from hybrid.tracking.runs import mark_dead_runs, prepare_experiment, process_tags, tracking_uri
+from hybrid.tracking.runs import (
+    Run,
+    aggregate_table,
+    child_metrics,
+    git_state,
+    mark_dead_runs,
+    prepare_experiment,
+    process_tags,
+    recording_runs,
+    source_tags,
+    tracking_uri,
+    where_to_look,
+)
+
+AGGREGATE_ARTIFACT = "aggregate.md"
 
 PARENT_RUN_ENV = "HYBRID_MLFLOW_PARENT_RUN_ID"
 
@@ -27,13 +41,29 @@ class MlflowSweepCallback(Callback):
         killed = mark_dead_runs(client, experiment_id)
         if killed:
             print(f"[hybrid] marked {killed} run(s) left RUNNING by a killed process as KILLED")
-        tags = {"sweep": "true", "ablation": str(config.tracking.ablation), "profile": config.profile_name}
-        tags.update(process_tags())
+        tags = {
+            "sweep": "true",
+            "profile": config.profile_name,
+            **process_tags(),
+            **source_tags(git_state()["git_commit"]),
+        }
+        if config.tracking.ablation is not None:
+            tags["ablation"] = config.tracking.ablation
         run = client.create_run(experiment_id, run_name=f"{experiment}-sweep", tags=tags)
         os.environ[PARENT_RUN_ENV] = run.info.run_id
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        """The sweep's one aggregate table (mean ± std per row over its jobs), printed and logged on the
+        parent, then where to look."""
         run_id = os.environ.pop(PARENT_RUN_ENV, None)
-        if run_id is not None:
-            client = MlflowClient(tracking_uri(config.tracking.uri))
-            client.set_terminated(run_id, RunStatus.to_string(RunStatus.FINISHED))
+        if run_id is None:
+            return
+        uri = tracking_uri(config.tracking.uri)
+        client = MlflowClient(uri)
+        experiment_id = client.get_run(run_id).info.experiment_id
+        table = aggregate_table(child_metrics(client, experiment_id, run_id))
+        Run(client, run_id).log_text(table, AGGREGATE_ARTIFACT)
+        client.set_terminated(run_id, RunStatus.to_string(RunStatus.FINISHED))
+        experiment = config.tracking.experiment
+        print(f"\n{experiment}: mean ± std over the sweep's seeds\n{table}")
+        print(where_to_look(uri, experiment, run_id, recording_runs(client, experiment_id, run_id)))

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import statistics
 import subprocess
 import time
 import urllib.request
@@ -19,11 +20,22 @@ from pathlib import Path
 from typing import Any
 
 import mlflow
-from mlflow.entities import Metric, Param, RunStatus, RunTag
+from mlflow.entities import Dataset, DatasetInput, InputTag, Metric, Param, RunStatus, RunTag
 from mlflow.tracking import MlflowClient
+from mlflow.utils.mlflow_tags import (
+    MLFLOW_DATASET_CONTEXT,
+    MLFLOW_GIT_COMMIT,
+    MLFLOW_PARENT_RUN_ID,
+    MLFLOW_RUN_NAME,
+    MLFLOW_SOURCE_NAME,
+    MLFLOW_SOURCE_TYPE,
+)
 
 DEFAULT_URI = "sqlite:///mlflow.db"
 _MAX_BATCH = 900  # MLflow's log_batch accepts at most 1000 entries
+SOURCE_NAME = "python -m hybrid.train"  # the runs table's Source column
+# the final metrics every row logs, in the order a reader compares them (README "MLflow conventions")
+HEADLINE_METRICS = ("minADE", "minFDE", "MR", "brier_minFDE", "DAC", "collision_rate", "feasible_rate")
 
 
 class TrackingUnavailable(RuntimeError):
@@ -48,9 +60,23 @@ def prepare_experiment(uri: str, experiment: str) -> str:
     if found is not None:
         return found.experiment_id
     try:
-        return client.create_experiment(experiment)
+        return client.create_experiment(experiment, artifact_location=artifact_location(uri, experiment))
     except mlflow.exceptions.MlflowException:  # another process created it first
         return client.get_experiment_by_name(experiment).experiment_id
+
+
+def artifact_location(uri: str, experiment: str) -> str | None:
+    """Artifacts of a sqlite store live beside its file (`<dir>/mlruns/<experiment>`), not in whichever
+    directory the process started in; a server (or any other store) picks its own artifact root."""
+    if not uri.startswith("sqlite:///"):
+        return None
+    database = Path(uri.removeprefix("sqlite:///"))
+    return (database.resolve().parent / "mlruns" / experiment).as_uri()
+
+
+def run_name(row: str, seed: int) -> str:
+    """`<row>/seed<k>`: the name a reader sees in the runs table."""
+    return f"{row}/seed{seed}"
 
 
 def mark_dead_runs(client: MlflowClient, experiment_id: str) -> int:
@@ -87,7 +113,7 @@ def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
         name = f"{prefix}{key}"
         if isinstance(value, Mapping):
             flat.update(flatten(value, f"{name}."))
-        else:
+        elif value is not None:  # an unset option is no param, never the string "None"
             flat[name] = str(value)[:500]
     return flat
 
@@ -158,29 +184,74 @@ class Run:
         self.log_text(json.dumps(data, indent=2, sort_keys=True, default=str), artifact_file)
 
 
+def source_tags(commit: str) -> dict[str, str]:
+    """The tags MLflow's runs table reads for its Source and Version columns."""
+    return {MLFLOW_SOURCE_NAME: SOURCE_NAME, MLFLOW_SOURCE_TYPE: "LOCAL", MLFLOW_GIT_COMMIT: commit}
+
+
+def dataset_input(name: str, digest: str, source: str, profile: Mapping[str, int], context: str) -> DatasetInput:
+    """A dataset as MLflow records it (the runs table's Dataset column), its digest the manifest hash."""
+    dataset = Dataset(
+        name=name,
+        digest=digest,
+        source_type="local",
+        source=json.dumps({"uri": source}),
+        profile=json.dumps(dict(profile)),
+    )
+    return DatasetInput(dataset, tags=[InputTag(MLFLOW_DATASET_CONTEXT, context)])
+
+
 class Tracker:
     """The runs of one job: a parent (the sweep's, or the job's own) and one child run per table row."""
 
-    def __init__(self, uri: str, experiment: str, parent_run_id: str | None, job_name: str) -> None:
+    def __init__(
+        self,
+        uri: str,
+        experiment: str,
+        parent_run_id: str | None,
+        parent_name: str,
+        parent_tags: Mapping[str, str],
+    ) -> None:
         self.uri = uri
+        self.experiment = experiment
         self.client = MlflowClient(uri)
         self.experiment_id = prepare_experiment(uri, experiment)
         self.owns_parent = parent_run_id is None
         if parent_run_id is None:
             mark_dead_runs(self.client, self.experiment_id)
-            info = self.client.create_run(self.experiment_id, run_name=job_name, tags=process_tags()).info
+            tags = {**parent_tags, **process_tags(), **source_tags(git_state()["git_commit"])}
+            info = self.client.create_run(self.experiment_id, run_name=parent_name, tags=tags).info
             parent_run_id = info.run_id
         self.parent = Run(self.client, parent_run_id)
 
     @contextmanager
-    def row_run(self, row: str, tags: Mapping[str, str], config: Mapping[str, Any], config_yaml: str) -> Iterator[Run]:
-        """A child run for one table row; it ends FINISHED, or FAILED if the body raises."""
-        all_tags = {"mlflow.parentRunId": self.parent.run_id, "row": row, **tags, **git_state(), **process_tags()}
-        info = self.client.create_run(self.experiment_id, run_name=row, tags=all_tags).info
+    def row_run(
+        self,
+        row: str,
+        seed: int,
+        tags: Mapping[str, str],
+        config: Mapping[str, Any],
+        config_yaml: str,
+        dataset: DatasetInput | None = None,
+    ) -> Iterator[Run]:
+        """A child run `<row>/seed<k>` for one table row; it ends FINISHED, or FAILED if the body raises."""
+        state = git_state()
+        all_tags = {
+            MLFLOW_PARENT_RUN_ID: self.parent.run_id,
+            "row": row,
+            "seed": str(seed),
+            **tags,
+            **state,
+            **source_tags(state["git_commit"]),
+            **process_tags(),
+        }
+        info = self.client.create_run(self.experiment_id, run_name=run_name(row, seed), tags=all_tags).info
         run = Run(self.client, info.run_id)
         try:
             run.log_params(flatten(config))
             run.set_tags(hardware())
+            if dataset is not None:
+                self.client.log_inputs(run.run_id, datasets=[dataset])
             run.log_text(config_yaml, "config.yaml")
             run.log_text(pip_freeze(), "pip_freeze.txt")
             yield run
@@ -189,13 +260,15 @@ class Tracker:
             raise
         self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FINISHED))
 
-    def finished_row(self, row: str, config_hash: str) -> dict[str, float] | None:
-        """The metrics of a finished run of this row with the same config hash, if one exists."""
+    def finished_row(self, row: str, config_hash: str, this_parent_only: bool = False) -> dict[str, float] | None:
+        """The metrics of a finished run of this row with the same config hash, if one exists (in the
+        experiment, or only among the children of this job's parent)."""
+        filters = [f"tags.row = '{row}'", f"tags.config_hash = '{config_hash}'", "attributes.status = 'FINISHED'"]
+        if this_parent_only:
+            filters.append(f"tags.`{MLFLOW_PARENT_RUN_ID}` = '{self.parent.run_id}'")
         runs = self.client.search_runs(
             [self.experiment_id],
-            filter_string=(
-                f"tags.row = '{row}' and tags.config_hash = '{config_hash}' and attributes.status = 'FINISHED'"
-            ),
+            filter_string=" and ".join(filters),
             max_results=1,
             order_by=["attributes.start_time DESC"],
         )
@@ -205,3 +278,70 @@ class Tracker:
         if self.owns_parent:
             status = RunStatus.FAILED if failed else RunStatus.FINISHED
             self.client.set_terminated(self.parent.run_id, RunStatus.to_string(status))
+
+
+def child_metrics(client: MlflowClient, experiment_id: str, parent_run_id: str) -> dict[str, list[dict[str, float]]]:
+    """The final metrics of every finished child of a parent run, grouped by row (one entry per seed)."""
+    runs = client.search_runs(
+        [experiment_id],
+        filter_string=f"tags.`{MLFLOW_PARENT_RUN_ID}` = '{parent_run_id}' and attributes.status = 'FINISHED'",
+        max_results=5000,
+        order_by=["attributes.start_time ASC"],
+    )
+    by_row: dict[str, list[dict[str, float]]] = {}
+    for run in runs:
+        by_row.setdefault(run.data.tags.get("row", run.data.tags.get(MLFLOW_RUN_NAME, "?")), []).append(
+            dict(run.data.metrics)
+        )
+    return by_row
+
+
+RECORDING_ARTIFACT = "rerun/rollouts.rrd"
+
+
+def recording_runs(client: MlflowClient, experiment_id: str, parent_run_id: str) -> dict[str, str]:
+    """Run name → run id of the children of a parent that hold a rerun recording."""
+    runs = client.search_runs(
+        [experiment_id], filter_string=f"tags.`{MLFLOW_PARENT_RUN_ID}` = '{parent_run_id}'", max_results=5000
+    )
+    return {
+        run.info.run_name: run.info.run_id
+        for run in runs
+        if any(a.path == RECORDING_ARTIFACT for a in client.list_artifacts(run.info.run_id, "rerun"))
+    }
+
+
+def where_to_look(uri: str, experiment: str, parent_run_id: str, recordings: Mapping[str, str]) -> str:
+    """What a user types next: the experiment and parent run, the UI command, each recording's download."""
+    lines = [
+        f"experiment: {experiment}    parent run: {parent_run_id}",
+        f"browse:     {ui_command(uri)}",
+    ]
+    for name, run_id in recordings.items():
+        lines.append(f"recording:  {name}: mlflow artifacts download -r {run_id} -a {RECORDING_ARTIFACT}")
+    return "\n".join(lines)
+
+
+def ui_command(uri: str) -> str:
+    """The README's fast-starting `mlflow ui` for a local store; a server is browsed at its own address."""
+    if uri.startswith(("http://", "https://")):
+        return uri
+    return f"MLFLOW_SERVER_ENABLE_JOB_EXECUTION=false mlflow ui --workers 1 --backend-store-uri {uri}"
+
+
+def aggregate_table(by_row: Mapping[str, list[Mapping[str, float]]]) -> str:
+    """Mean ± sample std over seeds of each row's headline metrics, as a markdown table."""
+    header = ["row", "n", *HEADLINE_METRICS]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row, seeds in by_row.items():
+        cells = [row, str(len(seeds))]
+        for metric in HEADLINE_METRICS:
+            values = [m[f"val_{metric}"] for m in seeds if f"val_{metric}" in m]
+            if not values:
+                cells.append("—")
+                continue
+            mean = statistics.fmean(values)
+            spread = f" ± {statistics.stdev(values):.3f}" if len(values) > 1 else ""
+            cells.append(f"{mean:.3f}{spread}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -61,7 +61,7 @@ def run_in_process(workspace: Path, store: str, *overrides: str) -> Results:
     with initialize_config_dir(version_base="1.3", config_dir=str(REPO / "conf")):
         cfg = compose("config", overrides=[*TINY, *paths, "tracking.skip_finished=false", *overrides])
     config = to_config(cfg)
-    tracker = Tracker(store, config.tracking.experiment, None, "determinism")
+    tracker = Tracker(store, config.tracking.experiment, None, "determinism", {})
     try:
         return run_stage(config, OmegaConf.to_yaml(cfg), tracker)
     finally:

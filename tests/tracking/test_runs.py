@@ -5,7 +5,16 @@ from __future__ import annotations
 import pytest
 from mlflow.tracking import MlflowClient
 
-from hybrid.tracking.runs import Tracker, TrackingUnavailable, flatten, prepare_experiment, tracking_uri
+from hybrid.tracking.runs import (
+    Tracker,
+    TrackingUnavailable,
+    aggregate_table,
+    child_metrics,
+    dataset_input,
+    flatten,
+    prepare_experiment,
+    tracking_uri,
+)
 
 
 def test_uri_precedence(monkeypatch):
@@ -21,31 +30,75 @@ def test_unreachable_server_fails_before_work():
         prepare_experiment("http://127.0.0.1:9", "x")
 
 
-def test_flatten_nested_config():
-    assert flatten({"a": {"b": 1, "c": {"d": "x"}}, "e": [1, 2]}) == {"a.b": "1", "a.c.d": "x", "e": "[1, 2]"}
+def test_flatten_nested_config_drops_unset_options():
+    flat = flatten({"a": {"b": 1, "c": {"d": "x"}}, "e": [1, 2], "unset": None})
+    assert flat == {"a.b": "1", "a.c.d": "x", "e": "[1, 2]"}
 
 
-def test_row_runs_are_children_with_tags_params_and_status(tmp_path):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    tracker = Tracker(uri, "table", None, "job")
+def test_row_runs_are_named_children_with_tags_params_dataset_and_status(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path / 'store' / 'mlflow.db'}"
+    (tmp_path / "store").mkdir()
+    tracker = Tracker(uri, "table", None, "baseline-stage/seed3", {"stage": "baseline", "seed": "3"})
+    dataset = dataset_input("synthetic", "abc123", "/data/cache", {"val_scenes": 4}, "val")
     with tracker.row_run(
-        "cv", {"ablation": "t", "seed": "0"}, {"seed": 0, "data": {"name": "synthetic"}}, "seed: 0\n"
+        "cv", 3, {"stage": "baseline"}, {"seed": 3, "data": {"name": "synthetic"}}, "seed: 3\n", dataset
     ) as run:
         run.log_metrics({"val_minADE": 1.5, "absent": None})
-    with pytest.raises(RuntimeError), tracker.row_run("broken", {}, {}, ""):
+    with pytest.raises(RuntimeError), tracker.row_run("broken", 3, {}, {}, ""):
         raise RuntimeError("boom")
     tracker.close()
 
     client = MlflowClient(uri)
     experiment = client.get_experiment_by_name("table")
-    runs = {r.data.tags["mlflow.runName"]: r for r in client.search_runs([experiment.experiment_id])}
-    assert set(runs) == {"job", "cv", "broken"}
-    child = runs["cv"]
-    assert child.data.tags["mlflow.parentRunId"] == runs["job"].info.run_id
-    assert child.data.tags["row"] == "cv" and child.data.tags["seed"] == "0"
-    assert {"git_commit", "git_dirty", "hw_cpu_count"} <= set(child.data.tags)
+    runs = {r.info.run_name: r for r in client.search_runs([experiment.experiment_id])}
+    assert set(runs) == {"baseline-stage/seed3", "cv/seed3", "broken/seed3"}
+    child = runs["cv/seed3"]
+    assert child.data.tags["mlflow.parentRunId"] == runs["baseline-stage/seed3"].info.run_id
+    assert child.data.tags["row"] == "cv" and child.data.tags["seed"] == "3" == child.data.params["seed"]
+    assert "None" not in child.data.tags.values() and "None" not in runs["baseline-stage/seed3"].data.tags.values()
+    assert {"git_commit", "git_dirty", "hw_cpu_count", "mlflow.source.name", "mlflow.source.git.commit"} <= set(
+        child.data.tags
+    )
     assert child.data.params["data.name"] == "synthetic"
     assert child.data.metrics == {"val_minADE": 1.5}
-    assert child.info.status == "FINISHED" and runs["broken"].info.status == "FAILED"
+    assert child.info.status == "FINISHED" and runs["broken/seed3"].info.status == "FAILED"
+    (logged,) = child.inputs.dataset_inputs
+    assert (logged.dataset.name, logged.dataset.digest) == ("synthetic", "abc123")
+    assert {(t.key, t.value) for t in logged.tags} == {("mlflow.data.context", "val")}
     artifacts = {a.path for a in client.list_artifacts(child.info.run_id)}
     assert {"config.yaml", "pip_freeze.txt"} <= artifacts
+    # the artifacts lie beside the store, never in the directory the process started in
+    assert (tmp_path / "store" / "mlruns" / "table").is_dir()
+    assert not (tmp_path / "mlruns").exists()
+
+
+def test_finished_row_can_be_limited_to_this_parent(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    earlier = Tracker(uri, "table", None, "earlier", {})
+    with earlier.row_run("spline", 0, {"config_hash": "h"}, {}, "") as run:
+        run.log_metrics({"val_minADE": 0.1})
+    earlier.close()
+    later = Tracker(uri, "table", None, "later", {})
+    assert later.finished_row("spline", "h") == {"val_minADE": 0.1}
+    assert later.finished_row("spline", "h", this_parent_only=True) is None
+    assert later.finished_row("spline", "other") is None
+    with later.row_run("spline", 0, {"config_hash": "h"}, {}, "") as run:
+        run.log_metrics({"val_minADE": 0.2})
+    assert later.finished_row("spline", "h", this_parent_only=True) == {"val_minADE": 0.2}
+
+
+def test_aggregate_table_is_mean_and_std_over_a_parents_children(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    tracker = Tracker(uri, "table", None, "table-sweep", {})
+    for seed, (vanilla, spline) in enumerate([(1.0, 0.1), (2.0, 0.1), (3.0, 0.1)]):
+        for row, value in (("vanilla", vanilla), ("spline", spline)):
+            with tracker.row_run(row, seed, {}, {}, "") as run:
+                run.log_metrics({"val_minADE": value})
+    tracker.close()
+    by_row = child_metrics(tracker.client, tracker.experiment_id, tracker.parent.run_id)
+    assert {row: len(seeds) for row, seeds in by_row.items()} == {"vanilla": 3, "spline": 3}
+    lines = aggregate_table(by_row).splitlines()
+    assert lines[0].startswith("| row | n | minADE | minFDE |")
+    assert lines[2].startswith("| vanilla | 3 | 2.000 ± 1.000 | — |")
+    assert lines[3].startswith("| spline | 3 | 0.100 ± 0.000 | — |")
