@@ -97,7 +97,7 @@ class StageRunner:
                 name, self.row_hash, this_parent_only=not self.cfg.tracking.skip_finished
             )
             if finished is not None:
-                log.info("row %s: a finished run with config hash %s exists; reusing its metrics", name, self.row_hash)
+                log.info("row %s: a finished run with config hash %s exists; skipping", name, self.row_hash)
                 self.results[name] = finished
                 continue
             getattr(self, f"_row_{kind}")()

@@ -33,6 +33,7 @@ from mlflow.utils.mlflow_tags import (
 
 DEFAULT_URI = "sqlite:///mlflow.db"
 _MAX_BATCH = 900  # MLflow's log_batch accepts at most 1000 entries
+DATASET_DIGEST_LENGTH = 36  # MLflow refuses longer dataset digests
 SOURCE_NAME = "python -m hybrid.train"  # the runs table's Source column
 # the final metrics every row logs, in the order a reader compares them (README "MLflow conventions")
 HEADLINE_METRICS = ("minADE", "minFDE", "MR", "brier_minFDE", "DAC", "collision_rate", "feasible_rate")
@@ -190,10 +191,11 @@ def source_tags(commit: str) -> dict[str, str]:
 
 
 def dataset_input(name: str, digest: str, source: str, profile: Mapping[str, int], context: str) -> DatasetInput:
-    """A dataset as MLflow records it (the runs table's Dataset column), its digest the manifest hash."""
+    """A dataset as MLflow records it (the runs table's Dataset column), its digest the manifest hash
+    (its first 36 characters, the most MLflow stores; the full hash is the `data_manifest` tag)."""
     dataset = Dataset(
         name=name,
-        digest=digest,
+        digest=digest[:DATASET_DIGEST_LENGTH],
         source_type="local",
         source=json.dumps({"uri": source}),
         profile=json.dumps(dict(profile)),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import rerun as rr
 
@@ -55,3 +57,55 @@ def test_recording_reads_back_with_entities_and_frames(tmp_path):
     ):
         assert f"{root}/{entity}" in entities, entity
     assert frames == set(range(30))
+
+
+def _blueprint_views(path) -> dict[str, dict[str, str]]:
+    """The views of a recording's blueprint store: display name → class and origin."""
+    reader = rr.chunk.RrdReader(str(path))
+    (store,) = reader.blueprints()
+    views: dict[str, dict[str, str]] = {}
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:display_name" in batch.schema.names:
+            (row,) = batch.to_pylist()
+            views[row["ViewBlueprint:display_name"][0]] = {
+                "class": row["ViewBlueprint:class_identifier"][0],
+                "origin": row["ViewBlueprint:space_origin"][0],
+            }
+    return views
+
+
+def _tab_names(path) -> list[str]:
+    reader = rr.chunk.RrdReader(str(path))
+    (store,) = reader.blueprints()
+    names = []
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        if "ContainerBlueprint:display_name" in batch.schema.names:
+            names += [row["ContainerBlueprint:display_name"][0] for row in batch.to_pylist()]
+    return sorted(names)
+
+
+def test_recording_carries_a_blueprint_with_one_tab_per_scene(tmp_path):
+    scenes = [_scene(), dataclasses.replace(_scene(), scene_id="other")]
+    path = record(tmp_path / "run.rrd", scenes, [0, 1])
+    ids = [s.scene_id for s in scenes]
+    assert _tab_names(path) == sorted(f"scene {i}" for i in ids)
+    views = _blueprint_views(path)
+    expected = {}
+    for scene_id in ids:
+        expected[f"scene {scene_id}"] = {"class": "2D", "origin": f"scenes/{scene_id}"}
+        expected[f"scene {scene_id}: reward terms"] = {"class": "TimeSeries", "origin": f"scenes/{scene_id}/rl/reward"}
+    assert views == expected
+
+
+def test_line_and_point_radii_are_screen_points(tmp_path):
+    path = record(tmp_path / "run.rrd", [_scene()], [0])
+    radii = {}
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if name.endswith(":radii"):
+                radii[str(chunk.entity_path)] = [r for row in batch.column(name).to_pylist() for r in row]
+    assert {"/scenes/scene/map/centerlines", "/scenes/scene/agents/history"} <= set(radii)
+    assert all(r < 0 for values in radii.values() for r in values)  # rerun reads a negative radius as points
