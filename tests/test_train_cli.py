@@ -79,12 +79,24 @@ def test_baseline_on_argoverse2_fixture_has_every_metric(workspace, shared_data)
 
 
 def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):
-    train(workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900)
+    result = train(
+        workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900
+    )
     client, found = runs(workspace, "rl_table", ablation="rl_table")
-    rows = {r.data.tags["row"] for r in found}
-    assert {"vanilla", "vanilla_kin", "transformer", "transformer_kin", "spline"} <= rows
+    names = sorted(r.info.run_name for r in found)
+    # the spline reference reads no policy: one run serves the sweep's four jobs
+    assert names == sorted(
+        f"{row}/seed0" for row in ("vanilla", "vanilla_kin", "transformer", "transformer_kin", "spline")
+    )
     parents = {r.data.tags["mlflow.parentRunId"] for r in found}
     assert len(parents) == 1  # every child under the sweep's one parent
+    (parent,) = parents
+    assert client.get_run(parent).info.run_name == "rl_table-sweep"
+    assert "aggregate.md" in {a.path for a in client.list_artifacts(parent)}
+    assert f"parent run: {parent}" in result.stdout and "| transformer_kin | 1 |" in result.stdout
+    for run in found:
+        (dataset,) = run.inputs.dataset_inputs
+        assert dataset.dataset.digest == run.data.tags["data_manifest"][:36]
     paper_row = next(r for r in found if r.data.tags["row"] == "transformer_kin")
     assert VAL_KEYS | {"val_goal_reach_rate", "val_untrained_minADE", "rl/episode_reward"} <= set(
         paper_row.data.metrics
