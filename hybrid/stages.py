@@ -80,6 +80,7 @@ class StageRunner:
         if not self.val:
             raise ValueError(f"the val split of data={cfg.data.name} is empty: nothing to evaluate")
         self.results: Results = {}
+        self._dl = None  # the DL predictor, once a row has trained or loaded it
         config = dataclasses.asdict(cfg)
         config.pop("tracking")
         self.commit = git_state()["git_commit"]
@@ -182,12 +183,16 @@ class StageRunner:
 
     # ---- stage outputs, cached by config hash -----------------------------------------------
     def _dl_predictor(self, run: Run):
+        """The job's DL stage, trained (or found) once and shared by every row that reads it."""
         from hybrid.dl.predictor import DLPredictor
         from hybrid.dl.train import fit
 
         cfg = self.cfg
         out_dir = dl_output_dir(cfg)
         checkpoint = out_dir / "best.ckpt"
+        if self._dl is not None:
+            run.log_artifact(checkpoint, "dl")
+            return self._dl
         if checkpoint.exists():
             log.info("DL stage: reusing %s", checkpoint)
         else:
@@ -209,7 +214,8 @@ class StageRunner:
             tmp.replace(checkpoint)
             run.log_metrics({"dl_train_seconds": time.perf_counter() - started})
         run.log_artifact(checkpoint, "dl")
-        return DLPredictor.from_checkpoint(checkpoint)
+        self._dl = DLPredictor.from_checkpoint(checkpoint)
+        return self._dl
 
     def _key_positions(self, predictor, run: Run, split: str = "val") -> KeyPositions:
         """Raw and calibrated key positions of a split, as the artifact the RL and hybrid stages read."""
@@ -231,6 +237,7 @@ class StageRunner:
         if model.exists():
             log.info("RL stage: reusing %s", model)
         else:
+            log.info("RL stage: training PPO for %d agent-steps (progress below)", cfg.rl.total_timesteps)
             started = time.perf_counter()
             trained = train_policy(
                 self.data.splits["train"],
@@ -247,6 +254,7 @@ class StageRunner:
                 trained.replace(model)
             run.log_metrics({"rl_train_seconds": time.perf_counter() - started})
         run.log_artifact(model, "rl")
+        log.info("RL stage: rolling the policy out on %d val scenes, every mode of every agent", len(self.val))
         return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
 
     def _goal_reach(self, trajectories: np.ndarray, keys: KeyPositions) -> float:

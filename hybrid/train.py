@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from hybrid.config import Config, register_configs, to_config
+from hybrid.console import quiet_console
 from hybrid.stages import Results, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import (
@@ -73,6 +74,7 @@ def parent_tags(config: Config) -> dict[str, str]:
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
+    quiet_console()
     torch.set_num_threads(config.num_threads)
     if ddp_worker_rank() > 0:
         train_dl_as_ddp_worker(config)

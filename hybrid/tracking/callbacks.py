@@ -10,6 +10,7 @@ from mlflow.entities import RunStatus
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig
 
+from hybrid.console import quiet_console
 from hybrid.tracking.runs import (
     Run,
     aggregate_table,
@@ -34,6 +35,7 @@ class MlflowSweepCallback(Callback):
     to every job through the environment (inherited by joblib, submitit and SLURM workers)."""
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        quiet_console()
         uri = tracking_uri(config.tracking.uri)
         experiment = config.tracking.experiment
         client = MlflowClient(uri)
