@@ -22,7 +22,7 @@ import numpy as np
 import yaml
 from mlflow.tracking import MlflowClient
 
-from hybrid.tracking.runs import tracking_uri
+from hybrid.tracking.runs import RECORDING_ARTIFACT, tracking_uri
 
 ABLATIONS_DIR = Path(__file__).resolve().parents[1] / "ablations"
 HIGHER_IS_BETTER = ("DAC", "feasible_rate", "goal_reach_rate")
@@ -51,6 +51,9 @@ class TableData:
     spec: dict
     cells: dict[str, dict[str, Cell]] = field(default_factory=dict)  # row → column → Cell
     run_ids: dict[str, list[str]] = field(default_factory=dict)  # row → run ids (one per seed)
+    run_seeds: dict[str, list[str]] = field(default_factory=dict)  # row → the seed of each of its run ids
+    recordings: set[str] = field(default_factory=set)  # the run ids that hold a rerun recording
+    experiment_id: str | None = None
     last_update: int = 0  # ms since epoch of the newest run used
     profiles: set[str] = field(default_factory=set)  # the `profile` tags of the runs used
 
@@ -83,6 +86,7 @@ def collect(client: MlflowClient, spec: dict, profile: str | None = None) -> Tab
     experiment = client.get_experiment_by_name(spec["experiment"])
     if experiment is None:
         return table
+    table.experiment_id = experiment.experiment_id
     runs = client.search_runs(
         [experiment.experiment_id],
         filter_string=f"tags.ablation = '{spec['name']}' and attributes.status = 'FINISHED'"
@@ -96,12 +100,15 @@ def collect(client: MlflowClient, spec: dict, profile: str | None = None) -> Tab
         if key not in newest and any(k.startswith("val_") for k in run.data.metrics):
             newest[key] = run
     by_row: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for (row, _seed), run in sorted(newest.items()):
+    for (row, seed), run in sorted(newest.items()):
         for column in spec["columns"]:
             value = run.data.metrics.get(f"val_{column}")
             if value is not None:
                 by_row[row][column].append(value)
         table.run_ids.setdefault(row, []).append(run.info.run_id)
+        table.run_seeds.setdefault(row, []).append(seed)
+        if any(a.path == RECORDING_ARTIFACT for a in client.list_artifacts(run.info.run_id, "rerun")):
+            table.recordings.add(run.info.run_id)
         table.last_update = max(table.last_update, run.info.end_time or run.info.start_time)
         table.profiles.add(run.data.tags.get("profile", "?"))
     table.cells = {row: {c: Cell(v) for c, v in columns.items()} for row, columns in by_row.items()}
@@ -139,7 +146,29 @@ def markdown_table(table: TableData) -> str:
         "Cells are mean ± sample std over seeds (n = number of seeds); `missing` means no finished run, "
         "— a metric the row does not log.",
     ]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + runs_index(table)) + "\n"
+
+
+def runs_index(table: TableData) -> list[str]:
+    """The MLflow runs behind each row (one per seed) and which of them hold a rerun recording, so a
+    reader goes from a number to its run (`mlflow ui`) and its rollouts (`mlflow artifacts download`)."""
+    if not table.run_ids:
+        return []
+    lines = [
+        "",
+        f"Runs (MLflow experiment `{table.spec['experiment']}`, id {table.experiment_id}); a run marked "
+        f"rrd holds `{RECORDING_ARTIFACT}`: `mlflow artifacts download -r <run id> -a {RECORDING_ARTIFACT}`.",
+        "",
+    ]
+    for row in table.row_keys:
+        if row not in table.run_ids:
+            continue
+        runs = [
+            f"seed {seed} `{run_id}`" + (" rrd" if run_id in table.recordings else "")
+            for seed, run_id in zip(table.run_seeds[row], table.run_ids[row], strict=True)
+        ]
+        lines.append(f"- {table.label(row)}: " + " · ".join(runs))
+    return lines
 
 
 def latex_table(table: TableData) -> str:

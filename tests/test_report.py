@@ -15,6 +15,8 @@ def _log_rl_table(uri: str) -> None:
         for row, mean in means.items():
             with tracker.row_run(row, seed, {"ablation": "rl_table"}, {}, "") as run:
                 run.log_metrics({"val_minADE": mean + 0.01 * seed, "val_minFDE": 2 * mean})
+                if row == "vanilla":
+                    run.log_text("not a real recording", "rerun/rollouts.rrd")
                 if row != "spline":
                     run.log_metrics({"val_untrained_minADE": 0.85 + 0.01 * seed})
                     for step in range(5):
@@ -48,6 +50,15 @@ def test_tables_claims_and_figures_from_mlflow(tmp_path):
     assert (out / "figures" / "rl_training_curves.png").stat().st_size > 1000
     assert (out / "figures" / "table3_rl_minADE.png").exists()
     assert "claims.md" in (out / "README.md").read_text()
+    # every row names its runs, one per seed, and marks those holding a recording
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name("rl_table")
+    assert f"MLflow experiment `rl_table`, id {experiment.experiment_id}" in table
+    for row, label in (("vanilla", "Vanilla-PPO: "), ("spline", "Cubic spline")):
+        line = next(line for line in table.splitlines() if line.startswith(f"- {label}"))
+        ids = [r.info.run_id for r in client.search_runs([experiment.experiment_id], f"tags.row = '{row}'")]
+        assert len(ids) == 3 and all(f"`{run_id}`" in line for run_id in ids)
+        assert line.count(" rrd") == (3 if row == "vanilla" else 0)
     assert not list(out.rglob("*.tmp*"))
 
 

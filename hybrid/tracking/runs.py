@@ -320,7 +320,7 @@ def where_to_look(uri: str, experiment: str, parent_run_id: str, recordings: Map
         f"browse:     {ui_command(uri)}",
     ]
     for name, run_id in recordings.items():
-        download = f"MLFLOW_TRACKING_URI={uri} mlflow artifacts download -r {run_id} -a {RECORDING_ARTIFACT}"
+        download = f"MLFLOW_TRACKING_URI={uri} mlflow artifacts download -r {run_id} -a {RECORDING_ARTIFACT} -d ."
         lines.append(f"recording:  {name}: {download}")
     return "\n".join(lines)
 
