@@ -139,3 +139,8 @@ def test_default_command_runs_the_hybrid_stage_with_a_recording(workspace):
     for suffix in ("/dl/modes", "/key_positions/raw", "/key_positions/calibrated", "/subscenes", "/rl/agents"):
         assert any(e.endswith(suffix) for e in entities), suffix
     assert "figures/fig4_dl_vs_hybrid.png" in {a.path for a in client.list_artifacts(hybrid.info.run_id, "figures")}
+    console = result.stdout + result.stderr  # each line once, no adverts, then where to look
+    assert "litlogger" not in console and "LeafSpec" not in console
+    assert console.count("Seed set to 0") == 1 and console.count("DL stage: reusing") <= 1
+    assert f"parent run: {hybrid.data.tags['mlflow.parentRunId']}" in result.stdout
+    assert f"-r {hybrid.info.run_id} -a rerun/rollouts.rrd" in result.stdout

@@ -13,7 +13,9 @@ from hybrid.tracking.runs import (
     dataset_input,
     flatten,
     prepare_experiment,
+    recording_runs,
     tracking_uri,
+    where_to_look,
 )
 
 
@@ -102,3 +104,19 @@ def test_aggregate_table_is_mean_and_std_over_a_parents_children(tmp_path):
     assert lines[0].startswith("| row | n | minADE | minFDE |")
     assert lines[2].startswith("| vanilla | 3 | 2.000 ± 1.000 | — |")
     assert lines[3].startswith("| spline | 3 | 0.100 ± 0.000 | — |")
+
+
+def test_where_to_look_names_the_parent_the_ui_and_each_recording(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    tracker = Tracker(uri, "table", None, "rl-stage/seed0", {})
+    with tracker.row_run("transformer", 0, {}, {}, "") as run:
+        run.log_text("rrd bytes", "rerun/rollouts.rrd")
+    with tracker.row_run("spline", 0, {}, {}, ""):
+        pass
+    tracker.close()
+    recordings = recording_runs(tracker.client, tracker.experiment_id, tracker.parent.run_id)
+    assert recordings == {"transformer/seed0": run.run_id}
+    text = where_to_look(uri, "table", tracker.parent.run_id, recordings)
+    assert f"parent run: {tracker.parent.run_id}" in text
+    assert f"mlflow ui --workers 1 --backend-store-uri {uri}" in text
+    assert f"MLFLOW_TRACKING_URI={uri} mlflow artifacts download -r {run.run_id} -a rerun/rollouts.rrd" in text
