@@ -84,35 +84,37 @@ class StageRunner:
         config = dataclasses.asdict(cfg)
         config.pop("tracking")
         self.commit = git_state()["git_commit"]
-        self.job_hash = config_hash(config, self.commit)
-        self.row_hash = self.job_hash  # of the row being run: what its child run is tagged with
+        self.config_hash = config_hash(config, self.commit)
+        self.reference_hash: str | None = None  # of the reference row being run, None for any other row
 
     # ---- rows -------------------------------------------------------------------------------
     def run(self) -> Results:
         """Each row of the stage, skipping rows whose finished run (same config hash) is already in MLflow,
-        and reference rows that another job of this sweep already ran."""
+        and reference rows that another job of this sweep already ran on the same data and seed."""
         for kind in self.cfg.stage.rows:
             name = self._row_name(kind)
-            self.row_hash = self._row_config_hash(kind)
-            finished = self.tracker.finished_row(
-                name, self.row_hash, this_parent_only=not self.cfg.tracking.skip_finished
-            )
+            self.reference_hash = self._reference_hash(kind)
+            finished = None
+            if self.cfg.tracking.skip_finished:
+                finished = self.tracker.finished_row(name, "config_hash", self.config_hash)
+            if finished is None and self.reference_hash is not None:
+                finished = self.tracker.finished_row(name, "reference_hash", self.reference_hash, this_parent_only=True)
             if finished is not None:
-                log.info("row %s: a finished run with config hash %s exists; skipping", name, self.row_hash)
+                log.info("row %s: a finished run with the same config exists; skipping", name)
                 self.results[name] = finished
                 continue
             getattr(self, f"_row_{kind}")()
         return self.results
 
-    def _row_config_hash(self, kind: str) -> str:
-        """A reference row's hash covers only what it reads (data, seed, evaluation, its own settings),
-        so the jobs of a sweep that differ elsewhere find its one run; any other row hashes the whole job."""
+    def _reference_hash(self, kind: str) -> str | None:
+        """A reference row's hash covers only what it reads (data, seed, evaluation, its own settings), so
+        the jobs of a sweep that differ elsewhere find the one run of it; None for a row that reads the job."""
         cfg = self.cfg
         if kind in ("cv", "lane_follow"):
             return config_hash(kind, cfg.data, cfg.eval, cfg.model.num_modes, cfg.seed, self.commit)
         if kind == "spline":
             return config_hash(kind, cfg.data, cfg.eval, cfg.rl.key_steps, cfg.seed, self.commit)
-        return self.job_hash
+        return None
 
     def _row_name(self, kind: str) -> str:
         if kind == "dl":
@@ -307,8 +309,10 @@ class StageRunner:
             "profile": cfg.profile_name,
             "data": cfg.data.name,
             "data_manifest": self.data.manifest_hash,
-            "config_hash": self.row_hash,
+            "config_hash": self.config_hash,
         }
+        if self.reference_hash is not None:
+            tags["reference_hash"] = self.reference_hash
         if cfg.tracking.ablation is not None:
             tags["ablation"] = cfg.tracking.ablation
         params = dataclasses.asdict(cfg)

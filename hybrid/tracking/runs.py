@@ -262,10 +262,12 @@ class Tracker:
             raise
         self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FINISHED))
 
-    def finished_row(self, row: str, config_hash: str, this_parent_only: bool = False) -> dict[str, float] | None:
-        """The metrics of a finished run of this row with the same config hash, if one exists (in the
+    def finished_row(
+        self, row: str, hash_tag: str, value: str, this_parent_only: bool = False
+    ) -> dict[str, float] | None:
+        """The metrics of a finished run of this row whose `hash_tag` tag is `value`, if one exists (in the
         experiment, or only among the children of this job's parent)."""
-        filters = [f"tags.row = '{row}'", f"tags.config_hash = '{config_hash}'", "attributes.status = 'FINISHED'"]
+        filters = [f"tags.row = '{row}'", f"tags.{hash_tag} = '{value}'", "attributes.status = 'FINISHED'"]
         if this_parent_only:
             filters.append(f"tags.`{MLFLOW_PARENT_RUN_ID}` = '{self.parent.run_id}'")
         runs = self.client.search_runs(

@@ -78,16 +78,17 @@ def test_row_runs_are_named_children_with_tags_params_dataset_and_status(tmp_pat
 def test_finished_row_can_be_limited_to_this_parent(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     earlier = Tracker(uri, "table", None, "earlier", {})
-    with earlier.row_run("spline", 0, {"config_hash": "h"}, {}, "") as run:
+    with earlier.row_run("spline", 0, {"reference_hash": "h"}, {}, "") as run:
         run.log_metrics({"val_minADE": 0.1})
     earlier.close()
     later = Tracker(uri, "table", None, "later", {})
-    assert later.finished_row("spline", "h") == {"val_minADE": 0.1}
-    assert later.finished_row("spline", "h", this_parent_only=True) is None
-    assert later.finished_row("spline", "other") is None
-    with later.row_run("spline", 0, {"config_hash": "h"}, {}, "") as run:
+    assert later.finished_row("spline", "reference_hash", "h") == {"val_minADE": 0.1}
+    assert later.finished_row("spline", "reference_hash", "h", this_parent_only=True) is None
+    assert later.finished_row("spline", "reference_hash", "other") is None
+    assert later.finished_row("spline", "config_hash", "h") is None
+    with later.row_run("spline", 0, {"reference_hash": "h"}, {}, "") as run:
         run.log_metrics({"val_minADE": 0.2})
-    assert later.finished_row("spline", "h", this_parent_only=True) == {"val_minADE": 0.2}
+    assert later.finished_row("spline", "reference_hash", "h", this_parent_only=True) == {"val_minADE": 0.2}
 
 
 def test_aggregate_table_is_mean_and_std_over_a_parents_children(tmp_path):
