@@ -33,6 +33,8 @@ from mlflow.utils.mlflow_tags import (
 
 DEFAULT_URI = "sqlite:///mlflow.db"
 _MAX_BATCH = 900  # MLflow's log_batch accepts at most 1000 entries
+# MLflow's UI opens an experiment of this kind on its runs table (the default kind opens a GenAI traces page)
+EXPERIMENT_TAGS = {"mlflow.experimentKind": "custom_model_development"}
 DATASET_DIGEST_LENGTH = 36  # MLflow refuses longer dataset digests
 SOURCE_NAME = "python -m hybrid.train"  # the runs table's Source column
 # the final metrics every row logs, in the order a reader compares them (README "MLflow conventions")
@@ -61,7 +63,9 @@ def prepare_experiment(uri: str, experiment: str) -> str:
     if found is not None:
         return found.experiment_id
     try:
-        return client.create_experiment(experiment, artifact_location=artifact_location(uri, experiment))
+        return client.create_experiment(
+            experiment, artifact_location=artifact_location(uri, experiment), tags=EXPERIMENT_TAGS
+        )
     except mlflow.exceptions.MlflowException:  # another process created it first
         return client.get_experiment_by_name(experiment).experiment_id
 

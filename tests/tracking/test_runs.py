@@ -53,6 +53,7 @@ def test_row_runs_are_named_children_with_tags_params_dataset_and_status(tmp_pat
 
     client = MlflowClient(uri)
     experiment = client.get_experiment_by_name("table")
+    assert experiment.tags["mlflow.experimentKind"] == "custom_model_development"  # the UI opens its runs table
     runs = {r.info.run_name: r for r in client.search_runs([experiment.experiment_id])}
     assert set(runs) == {"baseline-stage/seed3", "cv/seed3", "broken/seed3"}
     child = runs["cv/seed3"]
