@@ -89,13 +89,13 @@ def test_parallel_jobs_lose_and_duplicate_nothing(tmp_path: Path, store: str):
     assert len({run.data.tags["pid"] for run in children}) == 2  # two worker processes did the work
     assert not experiment_runs(store, "Default")
 
-    # one job per (row, seed), told apart by its config hash; each logs its row and the spline reference once
-    runs_per_row = Counter((run.data.tags["config_hash"], run.data.tags["row"]) for run in children)
-    assert set(runs_per_row.values()) == {1}, runs_per_row
-    jobs: dict[str, set[str]] = {}
-    for run in children:
-        jobs.setdefault(run.data.tags["config_hash"], set()).add(run.data.tags["row"])
-    assert sorted(map(sorted, jobs.values())) == sorted(sorted({row, "spline"}) for row in ROWS for _ in SEEDS)
+    # one run per (row, seed); the spline reference once per seed, unless the parallel jobs reached it at
+    # the same moment (neither had finished it yet), then once per job at most
+    runs_per_row = Counter((run.data.tags["row"], run.data.tags["seed"]) for run in children)
+    assert {key: n for key, n in runs_per_row.items() if key[0] != "spline"} == {
+        (row, str(seed)): 1 for row in ROWS for seed in SEEDS
+    }, runs_per_row
+    assert all(1 <= runs_per_row[("spline", str(seed))] <= len(ROWS) for seed in SEEDS), runs_per_row
     assert {run.info.status for run in children} == {"FINISHED"}
 
     client = MlflowClient(store)
