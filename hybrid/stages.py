@@ -97,8 +97,10 @@ class StageRunner:
             finished = None
             if self.cfg.tracking.skip_finished:
                 finished = self.tracker.finished_row(name, "config_hash", self.config_hash)
-            if finished is None and self.reference_hash is not None:
-                finished = self.tracker.finished_row(name, "reference_hash", self.reference_hash, this_parent_only=True)
+            if finished is None and self.reference_hash is not None:  # without skip_finished: this sweep's own
+                finished = self.tracker.finished_row(
+                    name, "reference_hash", self.reference_hash, this_parent_only=not self.cfg.tracking.skip_finished
+                )
             if finished is not None:
                 log.info("row %s: a finished run with the same config exists; skipping", name)
                 self.results[name] = finished
@@ -107,13 +109,15 @@ class StageRunner:
         return self.results
 
     def _reference_hash(self, kind: str) -> str | None:
-        """A reference row's hash covers only what it reads (data, seed, evaluation, its own settings), so
-        the jobs of a sweep that differ elsewhere find the one run of it; None for a row that reads the job."""
+        """A reference row's hash covers only what it reads (data, seed, evaluation, its own settings) and
+        the stage, so the jobs of a sweep that differ elsewhere find the one run of it, while a job of
+        another stage logs its own; None for a row that reads the job's model, policy or reward."""
         cfg = self.cfg
+        common = (kind, cfg.stage.name, cfg.data, cfg.eval, cfg.seed, self.commit)
         if kind in ("cv", "lane_follow"):
-            return config_hash(kind, cfg.data, cfg.eval, cfg.model.num_modes, cfg.seed, self.commit)
+            return config_hash(*common, cfg.model.num_modes)
         if kind == "spline":
-            return config_hash(kind, cfg.data, cfg.eval, cfg.rl.key_steps, cfg.seed, self.commit)
+            return config_hash(*common, cfg.rl.key_steps)
         return None
 
     def _row_name(self, kind: str) -> str:
@@ -152,8 +156,10 @@ class StageRunner:
             keys = self._ground_truth_keys()
             cfg = self.cfg
             untrained = RLPredictor.untrained(cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed)
-            initial = evaluate(untrained.predict(self.val, keys), self.val, cfg.eval)
-            rollout = self._rl_predictor(run).rollout(self.val, keys)
+            initial = evaluate(
+                untrained.rollout(self.val, keys, "RL rollouts, untrained").prediction(), self.val, cfg.eval
+            )
+            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts, trained")
             extra = {f"val_untrained_{k}": v for k, v in initial.items()}
             extra["val_goal_reach_rate"] = self._goal_reach(rollout.trajectories, keys)
             self._evaluate(run, row, rollout.prediction(), extra)
@@ -170,7 +176,7 @@ class StageRunner:
         with self._row_run("hybrid") as run:
             dl = self._dl_predictor(run)
             keys = self._key_positions(dl, run)
-            rollout = self._rl_predictor(run).rollout(self.val, keys)
+            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts")
             prediction = rollout.prediction()
             self._evaluate(
                 run, "hybrid", prediction, {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
@@ -256,7 +262,6 @@ class StageRunner:
                 trained.replace(model)
             run.log_metrics({"rl_train_seconds": time.perf_counter() - started})
         run.log_artifact(model, "rl")
-        log.info("RL stage: rolling the policy out on %d val scenes, every mode of every agent", len(self.val))
         return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
 
     def _goal_reach(self, trajectories: np.ndarray, keys: KeyPositions) -> float:

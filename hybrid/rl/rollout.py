@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy, MultiInputActorCriticPolicy
+from tqdm.auto import tqdm
 
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions, Prediction
@@ -104,7 +105,9 @@ class RLPredictor:
                 actions[lo : lo + _POLICY_CHUNK] = self.policy._predict(chunk, deterministic=True).numpy()
         return np.clip(actions, -1.0, 1.0)
 
-    def rollout(self, scenes: list[Scene], key_positions: KeyPositions) -> RolloutResult:
+    def rollout(self, scenes: list[Scene], key_positions: KeyPositions, label: str | None = None) -> RolloutResult:
+        """Every mode of every agent driven by the policy; with a `label`, a progress bar of that name
+        counts the simulated steps (modes × horizon)."""
         futures = {scene.num_future for scene in scenes}
         if len(futures) != 1:
             raise ValueError(f"scenes mix horizons num_future = {sorted(futures)}; a Prediction needs one")
@@ -116,6 +119,7 @@ class RLPredictor:
         velocity = np.zeros((count, num_modes, 2), np.float32)
         group = np.full((count, num_modes), -1, np.int64)
         next_group = 0
+        bar = tqdm(total=num_modes * horizon, desc=label, unit="step", disable=label is None)
         for mode in range(num_modes):
             pool = build_pool(scenes, key_positions, self.env_cfg, self.rl_cfg, modes=[mode])
             num_slots = int(pool.num_agents.sum())
@@ -130,7 +134,9 @@ class RLPredictor:
                 observation, _, _, _ = env.step(self.act(observation))
                 positions[rows, mode, step] = env.last_positions
                 terms[rows, mode, step] = env.last_terms
+                bar.update()
             velocity[rows, mode] = env.last_velocities
+        bar.close()
         if np.isnan(positions).any():
             raise ValueError("some key-position rows were not simulated (their scene index is out of range)")
         extra = np.arange(1, num_future - horizon + 1, dtype=np.float32) * dt
