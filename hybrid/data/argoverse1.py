@@ -8,6 +8,10 @@ in one vectorised pass, so a few hundred files load in seconds.
 A shorter horizon than 20 + 30 is cut out around the benchmark's split point: the window keeps
 the last `num_observed` observed steps and the first `num_future` future steps, so the current
 step stays the benchmark's step 19 and the ground truth stays the benchmark's future.
+
+The released `test_obs` files hold the 20 observed steps only. With `require_future=False` they
+load with the future steps unobserved (`valid=False`), at the nominal 10 Hz; a split that is
+scored keeps `require_future=True`, so there such a file is a `wrong_horizon` error.
 """
 
 from __future__ import annotations
@@ -32,12 +36,17 @@ OBJECT_TYPES = {"AGENT": AgentType.VEHICLE, "AV": AgentType.VEHICLE, "OTHERS": A
 MIN_HEADING_SPEED = 0.5  # m/s
 
 
-def load_av1_csv(path: str | Path, num_observed: int = AV1_NUM_OBSERVED, num_future: int = AV1_NUM_FUTURE) -> Scene:
+def load_av1_csv(
+    path: str | Path,
+    num_observed: int = AV1_NUM_OBSERVED,
+    num_future: int = AV1_NUM_FUTURE,
+    require_future: bool = True,
+) -> Scene:
     """Parse one AV1 sequence; raise `DataError` naming the file and the column for bad input."""
     check_range("data.num_observed", num_observed, 1, AV1_NUM_OBSERVED)
     check_range("data.num_future", num_future, 1, AV1_NUM_FUTURE)
     path = Path(path)
-    rows = _read_rows(path)
+    rows = _read_rows(path, require_future)
 
     first_step = AV1_NUM_OBSERVED - num_observed
     num_steps = num_observed + num_future
@@ -62,7 +71,10 @@ def load_av1_csv(path: str | Path, num_observed: int = AV1_NUM_OBSERVED, num_fut
     agent_id = str(rows.track_ids[order[0]]) if is_agent.any() else ""
     _check_agent(path, valid, num_observed, agent_id)
 
-    times = rows.timestamps[first_step : first_step + num_steps]
+    timestamps = rows.timestamps
+    if len(timestamps) == AV1_NUM_OBSERVED:  # observed only (test_obs): the future at the nominal rate
+        timestamps = np.concatenate([timestamps, timestamps[-1] + AV1_DT * np.arange(1, AV1_NUM_FUTURE + 1)])
+    times = timestamps[first_step : first_step + num_steps]
     velocity, heading = kinematics_from_positions(position, valid, times - times[0])
     ids = np.asarray(rows.track_ids[order], dtype=str)
     focal = np.zeros(len(order), bool)
@@ -136,7 +148,7 @@ def kinematics_from_positions(
 class _Rows(NamedTuple):
     """The checked rows of one file as numpy arrays, with tracks and timestamps factorised."""
 
-    timestamps: np.ndarray  # [50] sorted distinct timestamps, seconds
+    timestamps: np.ndarray  # [50] (or [20] observed only) sorted distinct timestamps, seconds
     step: np.ndarray  # [R] index of each row's timestamp
     track: np.ndarray  # [R] index of each row's track into track_ids
     track_ids: np.ndarray  # [N] str, in order of first appearance
@@ -146,7 +158,7 @@ class _Rows(NamedTuple):
     city: str
 
 
-def _read_rows(path: Path) -> _Rows:
+def _read_rows(path: Path, require_future: bool) -> _Rows:
     """Read the CSV and reject anything the scatter in `load_av1_csv` would silently get wrong."""
     if not path.is_file():
         raise DataError(path, "missing_file", "file does not exist")
@@ -189,12 +201,14 @@ def _read_rows(path: Path) -> _Rows:
 
     timestamps, step = np.unique(numbers["TIMESTAMP"], return_inverse=True)
     expected = AV1_NUM_OBSERVED + AV1_NUM_FUTURE
-    if len(timestamps) != expected:
+    observed_only = not require_future and len(timestamps) == AV1_NUM_OBSERVED
+    if len(timestamps) != expected and not observed_only:
+        unscored = "" if require_future else f" or {AV1_NUM_OBSERVED} (observed only)"
         raise DataError(
             path,
             "wrong_horizon",
-            f"column 'TIMESTAMP' has {len(timestamps)} distinct timestamps, expected {expected} "
-            f"(AV1: {AV1_NUM_OBSERVED} observed + {AV1_NUM_FUTURE} future)",
+            f"column 'TIMESTAMP' has {len(timestamps)} distinct timestamps, expected {expected}{unscored} "
+            f"(AV1: {AV1_NUM_OBSERVED} observed + {AV1_NUM_FUTURE} future; only the test split may lack the future)",
         )
     track, track_ids = pd.factorize(frame["TRACK_ID"].to_numpy())
     _, first_rows = np.unique(track * expected + step, return_index=True)

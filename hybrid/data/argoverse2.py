@@ -7,6 +7,9 @@ around the benchmark's split point, as for Argoverse 1: the current step stays t
 
 Lane segments become lanes resampled to `num_lane_points` points by arc length. AV2 has no
 traffic-light states, so every lane is `TrafficLight.NONE`.
+
+With `require_future=False` (the unscored test split) a scenario that holds the 50 observed
+timestamps only loads too, its future steps unobserved (`valid=False`).
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ def load_av2_scenario(
     num_observed: int = AV2_NUM_OBSERVED,
     num_future: int = AV2_NUM_FUTURE,
     num_lane_points: int = NUM_LANE_POINTS,
+    require_future: bool = True,
 ) -> Scene:
     """Parse one scenario directory; raise `DataError` naming the file and the field for bad input."""
     check_range("data.num_observed", num_observed, 1, AV2_NUM_OBSERVED)
@@ -61,7 +65,7 @@ def load_av2_scenario(
         raise DataError(
             scenario_path, "unreadable", f"cannot read scenario ({type(error).__name__}: {error})"
         ) from None
-    agents = _agents(scenario, scenario_path, num_observed, num_future)
+    agents = _agents(scenario, scenario_path, num_observed, num_future, require_future)
     try:
         static_map = ArgoverseStaticMap.from_json(map_path)
     except Exception as error:  # json/key/type errors from a truncated or foreign map
@@ -88,15 +92,17 @@ def _only_file(directory: Path, pattern: str) -> Path:
     return matches[0]
 
 
-def _agents(scenario, path: Path, num_observed: int, num_future: int) -> Agents:
+def _agents(scenario, path: Path, num_observed: int, num_future: int, require_future: bool) -> Agents:
     """Scatter the tracks' object states into dense [A, T] arrays, the focal track first."""
     expected = AV2_NUM_OBSERVED + AV2_NUM_FUTURE
-    if len(scenario.timestamps_ns) != expected:
+    observed_only = not require_future and len(scenario.timestamps_ns) == AV2_NUM_OBSERVED
+    if len(scenario.timestamps_ns) != expected and not observed_only:
+        unscored = "" if require_future else f" or {AV2_NUM_OBSERVED} (observed only)"
         raise DataError(
             path,
             "wrong_horizon",
-            f"field 'num_timestamps' is {len(scenario.timestamps_ns)}, expected {expected} "
-            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future)",
+            f"field 'num_timestamps' is {len(scenario.timestamps_ns)}, expected {expected}{unscored} "
+            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future; only the test split may lack the future)",
         )
     first_step = AV2_NUM_OBSERVED - num_observed
     num_steps = num_observed + num_future

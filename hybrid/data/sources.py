@@ -6,6 +6,9 @@ train/val/test folders when `data.root` has them, otherwise by a seeded shuffle 
 file list that fills val first, then test, then train (one scenario still makes a val split).
 Either way the result is cached under `data.cache_dir/<hash>/` and reused while the hash of
 the config, the file list and the loader code is unchanged.
+
+Only the test split is never scored, so only there may a file hold the observed steps alone (the
+released AV1 `test_obs`); `load_prediction_scenes` reads what `hybrid.predict` predicts the same way.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ SOURCE_CODE = {
     "av2": ("scene.py", "argoverse2.py"),
 }
 NOT_HASHED = ("cache_dir", "num_workers")  # they change where and how fast, not what
+UNSCORED_SPLITS = ("test",)  # splits whose files may lack the future (no metric reads it)
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +114,7 @@ def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
     if not root.is_dir():
         raise ConfigError(f"config key 'data.root' = {cfg.root!r} is not a directory")
     wanted = {split: getattr(cfg, f"num_{split}") for split in SPLITS}
-    folders = {split: next((root / n for n in SPLIT_FOLDERS[split] if (root / n).is_dir()), None) for split in SPLITS}
+    folders = split_folders(root)
     if any(folders.values()):
         chosen = {}
         for split, folder in folders.items():
@@ -151,6 +155,11 @@ def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
     return chosen
 
 
+def split_folders(root: Path) -> dict[str, Path | None]:
+    """The folder of each split under `root`, by the released datasets' names; None where absent."""
+    return {split: next((root / n for n in SPLIT_FOLDERS[split] if (root / n).is_dir()), None) for split in SPLITS}
+
+
 def list_items(directory: Path, source: str) -> list[Path]:
     """Sorted AV1 CSV files, or AV2 scenario directories (those holding a scenario parquet)."""
     if source == "av1":
@@ -185,7 +194,7 @@ def _generate(cfg: DataConfig, progress: bool) -> dict[str, list[Scene]]:
     }
 
 
-def _load_one(source: str, num_observed: int, num_future: int, path: Path) -> Scene | DataError:
+def _load_one(source: str, num_observed: int, num_future: int, path: Path, require_future: bool) -> Scene | DataError:
     """Parse one item; a DataError is returned, not raised, so the caller decides to skip or stop."""
     if source == "av1":
         loader = load_av1_csv
@@ -193,22 +202,25 @@ def _load_one(source: str, num_observed: int, num_future: int, path: Path) -> Sc
         # imported on use: av2 is an optional extra that only this source needs
         from hybrid.data.argoverse2 import load_av2_scenario as loader
     try:
-        return loader(path, num_observed, num_future)
+        return loader(path, num_observed, num_future, require_future=require_future)
     except DataError as error:
         return error
 
 
 def _parse(cfg: DataConfig, items: dict[str, list[Path]], progress: bool) -> tuple[dict[str, list[Scene]], SkipReport]:
     """Parse every item, in `num_workers` processes when more than one; honour `skip_invalid`."""
-    jobs = [(split, path) for split in SPLITS for path in items[split]]
+    jobs = [(split, path) for split, paths in items.items() for path in paths]
     load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future)
     splits: dict[str, list[Scene]] = {split: [] for split in SPLITS}
     skipped = SkipReport()
     parallel = cfg.num_workers > 1 and len(jobs) > 1
     with ProcessPoolExecutor(cfg.num_workers) if parallel else contextlib.nullcontext() as pool:
         paths = [path for _, path in jobs]
+        require_future = [split not in UNSCORED_SPLITS for split, _ in jobs]
         chunk = max(1, len(jobs) // (4 * max(cfg.num_workers, 1)))
-        results = pool.map(load, paths, chunksize=chunk) if parallel else map(load, paths)
+        results = (
+            pool.map(load, paths, require_future, chunksize=chunk) if parallel else map(load, paths, require_future)
+        )
         for (split, _), result in zip(
             jobs, tqdm(results, total=len(jobs), desc=cfg.name, disable=not progress), strict=True
         ):
@@ -221,3 +233,31 @@ def _parse(cfg: DataConfig, items: dict[str, list[Path]], progress: bool) -> tup
             else:
                 splits[split].append(result)
     return splits, skipped
+
+
+def load_prediction_scenes(cfg: DataConfig, progress: bool = True) -> tuple[list[Scene], SkipReport]:
+    """Every item of the test folder when `data.root` has split folders, else every item under it.
+
+    Unlike `load_splits` this takes all of them (no `data.num_test` cap, a leaderboard file needs
+    every sequence) and caches nothing: prediction reads each file once. Files may lack the future.
+    """
+    if cfg.name == "synthetic":
+        raise ConfigError("config key 'data.name' = 'synthetic': prediction files are for data=av1 or data=av2")
+    _check_dt(cfg)
+    root = Path(cfg.root)
+    if not root.is_dir():
+        raise ConfigError(f"config key 'data.root' = {cfg.root!r} is not a directory")
+    folders = split_folders(root)
+    if any(folders.values()):
+        if folders["test"] is None:
+            raise ConfigError(
+                f"config key 'data.root' = {cfg.root!r} has split folders but no test folder {SPLIT_FOLDERS['test']}"
+            )
+        root = folders["test"]
+    items = list_items(root, cfg.name)
+    if not items:
+        raise ConfigError(f"config key 'data.root' = {cfg.root!r}: {root} holds no {cfg.name} scenarios")
+    splits, skipped = _parse(cfg, {"test": items}, progress)
+    if skipped:
+        log.warning("%s: %s", cfg.name, skipped.summary())
+    return splits["test"], skipped
