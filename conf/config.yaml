@@ -1,5 +1,5 @@
 # The root of the config tree. Groups mirror the package: data/ ↔ hybrid/data, model/ and trainer/ ↔ hybrid/dl,
-# policy/ env/ reward/ rl/ ↔ hybrid/rl, eval/ ↔ hybrid/eval, tracking/ ↔ hybrid/tracking.
+# policy/ env/ reward/ rl/ ↔ hybrid/rl, eval/ ↔ hybrid/eval, tracking/ ↔ hybrid/tracking, predict/ ↔ hybrid/predict.py.
 defaults:
   - base_config
   - data: synthetic
@@ -12,6 +12,7 @@ defaults:
   - eval: argoverse
   - stage: hybrid
   - tracking: mlflow
+  - predict: leaderboard
   - profile: default
   - row: null
   - ablation: null

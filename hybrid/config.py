@@ -41,6 +41,14 @@ class TrackingConfig:
 
 
 @dataclass
+class PredictConfig:
+    """`python -m hybrid.predict`: where the leaderboard file goes and which trained stage predicts."""
+
+    output: str | None = None  # the file to write: .h5 for data=av1, .parquet for data=av2
+    run_id: str | None = None  # an MLflow run whose trained stage predicts; None: the stage of this config's hash
+
+
+@dataclass
 class Config:
     seed: int = 0
     profile_name: str = "default"  # set by conf/profile/*
@@ -57,6 +65,7 @@ class Config:
     eval: EvalConfig = field(default_factory=EvalConfig)
     stage: StageConfig = field(default_factory=StageConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    predict: PredictConfig = field(default_factory=PredictConfig)
 
     def __post_init__(self) -> None:
         check_range("seed", self.seed, 0, 2**31 - 1)

@@ -21,7 +21,21 @@ def _compose(*overrides: str, hydra: bool = False):
 
 @pytest.mark.parametrize(
     "group",
-    ["data", "model", "trainer", "policy", "env", "reward", "rl", "eval", "stage", "tracking", "profile", "row"],
+    [
+        "data",
+        "model",
+        "trainer",
+        "policy",
+        "env",
+        "reward",
+        "rl",
+        "eval",
+        "stage",
+        "tracking",
+        "predict",
+        "profile",
+        "row",
+    ],
 )
 def test_every_group_option_composes_and_validates(group):
     for option in sorted((CONF / group).glob("*.yaml")):
@@ -36,6 +50,20 @@ def test_rows_set_what_the_table_varies():
     paper = to_config(_compose("row=transformer_kin"))
     assert (paper.policy.name, paper.env.kinematics) == ("transformer", True)
     assert to_config(_compose("row=dir_attr_type_stack")).model.heterogeneity == "dir_attr_type_stack"
+
+
+@pytest.mark.parametrize(
+    ("row", "stage", "rows"),
+    [
+        ("cv", "baseline", ["cv"]),
+        ("lane_follow", "baseline", ["lane_follow"]),
+        ("dl", "dl", ["dl"]),
+        ("hybrid", "hybrid", ["hybrid"]),
+    ],
+)
+def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
+    config = to_config(_compose(f"row={row}"))
+    assert (config.stage.name, config.stage.rows, config.row_name) == (stage, rows, None)
 
 
 @pytest.mark.parametrize(
