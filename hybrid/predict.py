@@ -1,0 +1,204 @@
+"""`python -m hybrid.predict`: a leaderboard file of the test split, from one row, logged to MLflow.
+
+    python -m hybrid.predict row=cv data=av1 data.root=DIR predict.output=FILE.h5
+
+predicts the `test` (AV1: `test_obs`) folder when DIR has split folders, otherwise every sequence
+or scenario under DIR. The rows `dl` and `hybrid` predict with a trained stage: the one this
+config's hash finds in `work_dir` (as `hybrid.train` caches it), or the artifacts of the MLflow run
+`predict.run_id`. The file is written atomically, then logged with a manifest of what it holds to a
+`predict` run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import shlex
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from mlflow.exceptions import MlflowException
+from omegaconf import DictConfig, OmegaConf
+
+from hybrid.config import Config, register_configs, to_config
+from hybrid.data.scene import Scene
+from hybrid.data.sources import load_prediction_scenes
+from hybrid.dl.predictor import DLPredictor
+from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
+from hybrid.eval.prediction import Prediction
+from hybrid.eval.submission import check_leaderboard, write_leaderboard_file
+from hybrid.rl.rollout import RLPredictor
+from hybrid.stages import dl_output_dir, rl_output_dir
+from hybrid.tracking.callbacks import PARENT_RUN_ENV
+from hybrid.tracking.runs import Tracker, tracking_uri
+from hybrid.validation import ConfigError
+
+register_configs()
+
+PREDICTOR_ROWS = ("cv", "lane_follow", "dl", "hybrid")
+DL_ARTIFACT = "dl/best.ckpt"  # where StageRunner logs the trained stages
+RL_ARTIFACT = "rl/policy.zip"
+
+
+class MissingTrainedStage(FileNotFoundError):
+    """A learned row has no trained stage to predict with; the message says which command trains it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainedStage:
+    """The trained predictors a learned row predicts with, and where they came from."""
+
+    dl: DLPredictor
+    rl: RLPredictor | None  # the hybrid row's policy
+    origin: dict[str, str]  # for the manifest: the source run, or the stage directories (config hashes)
+
+
+def predictor_row(config: Config) -> str:
+    """The one row to predict with: `row=<row>` selects a stage holding just that row."""
+    rows = config.stage.rows
+    if len(rows) != 1 or rows[0] not in PREDICTOR_ROWS:
+        raise ConfigError(
+            f"config key 'stage.rows' = {rows}: hybrid.predict predicts with one row; "
+            f"pass row={'|'.join(PREDICTOR_ROWS)}"
+        )
+    return rows[0]
+
+
+def train_command(task_overrides: list[str]) -> str:
+    """The `hybrid.train` command that trains the stage this predict command looks for (same overrides)."""
+    kept = [o for o in task_overrides if not o.lstrip("+~").startswith("predict.")]
+    return shlex.join(["python", "-m", "hybrid.train", *kept])
+
+
+def trained_stage(config: Config, row: str, command: str, tracker: Tracker) -> TrainedStage:
+    """The DL stage (and RL policy for `hybrid`): from `predict.run_id`, else the one of this config's hash."""
+    if config.predict.run_id:
+        dl, rl, trained = _stage_of_run(config, row, tracker)
+        origin = {"source_run_id": config.predict.run_id}
+    else:
+        dl = dl_output_dir(config) / "best.ckpt"
+        rl = rl_output_dir(config) / "policy.zip" if row == "hybrid" else None
+        for stage, path in (("DL", dl), ("RL", rl)):
+            if path is not None and not path.exists():
+                raise MissingTrainedStage(
+                    f"row {row}: no trained {stage} stage for this config at {path} (work_dir={config.work_dir!r}, "
+                    f"keyed by the config hash). Train it with `{command}`, or pass predict.run_id=<MLflow run id> "
+                    "of a run that trained it"
+                )
+        trained = config
+        origin = {"dl_stage": str(dl.parent)} | ({"rl_stage": str(rl.parent)} if rl else {})
+    policy = None
+    if rl is not None:
+        policy = RLPredictor(rl, trained.policy, trained.env, trained.reward, trained.rl, seed=trained.seed)
+    return TrainedStage(DLPredictor.from_checkpoint(dl), policy, origin)
+
+
+def _stage_of_run(config: Config, row: str, tracker: Tracker) -> tuple[Path, Path | None, Config]:
+    """Download the run's trained stages, and the config it logged (the RL stage's env and reward)."""
+    run_id = config.predict.run_id
+    destination = Path(config.work_dir) / "predict" / run_id
+    destination.mkdir(parents=True, exist_ok=True)
+    wanted = [DL_ARTIFACT, "config.yaml"] + ([RL_ARTIFACT] if row == "hybrid" else [])
+    local = {}
+    for artifact in wanted:
+        try:
+            local[artifact] = Path(tracker.client.download_artifacts(run_id, artifact, str(destination)))
+        except (MlflowException, OSError) as error:
+            raise MissingTrainedStage(
+                f"config key 'predict.run_id' = {run_id!r}: no artifact {artifact} in that run at {tracker.uri} "
+                f"(row {row} predicts with {' and '.join(wanted[:1] + wanted[2:])}, logged by a {row} run): {error}"
+            ) from None
+    trained = to_config(OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(local["config.yaml"])))
+    return local[DL_ARTIFACT], local.get(RL_ARTIFACT), trained
+
+
+def predict(config: Config, row: str, stage: TrainedStage | None, scenes: list[Scene]) -> Prediction:
+    """The row's K futures of every agent observed at the current step, in the world frame."""
+    if row == "cv":
+        return ConstantVelocityPredictor(num_modes=config.model.num_modes).predict(scenes)
+    if row == "lane_follow":
+        return LaneFollowingPredictor(num_modes=config.model.num_modes).predict(scenes)
+    if stage.rl is None:
+        return stage.dl.predict(scenes)
+    keys, _ = stage.dl.key_positions(scenes)
+    return stage.rl.predict(scenes, keys)
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def check_predict_config(config: Config) -> str:
+    """The row to predict with, once the config can give a valid leaderboard file (before any work)."""
+    row = predictor_row(config)
+    cfg = config
+    check_leaderboard(cfg.data.name, cfg.predict.output, cfg.model.num_modes, cfg.data.num_future, "model.num_modes")
+    return row
+
+
+def run_predict(config: Config, row: str, config_yaml: str, task_overrides: list[str], tracker: Tracker) -> dict:
+    """Predict, write the file, log it and its manifest to a `predict` run; returns the manifest."""
+    output = Path(config.predict.output)
+    tags = {"stage": "predict", "predicted_row": row, "data": config.data.name, "profile": config.profile_name}
+    with tracker.row_run("predict", tags, dataclasses.asdict(config), config_yaml) as run:
+        stage, num_modes = None, config.model.num_modes
+        if row in ("dl", "hybrid"):
+            stage = trained_stage(config, row, train_command(task_overrides), tracker)
+            num_modes = stage.dl.model_cfg.num_modes
+            modes_key = f"model.num_modes of the trained DL stage ({stage.origin})"
+            check_leaderboard(config.data.name, str(output), num_modes, config.data.num_future, modes_key)
+            run.set_tags(stage.origin)
+        scenes, skipped = load_prediction_scenes(config.data)
+        contents = write_leaderboard_file(output, config.data.name, predict(config, row, stage, scenes), scenes)
+        manifest = {
+            "row": row,
+            "data": config.data.name,
+            "root": str(Path(config.data.root).resolve()),
+            "output": str(output.resolve()),
+            "sha256": file_sha256(output),
+            "num_modes": num_modes,
+            "num_future": config.data.num_future,
+            "trained_stage": stage.origin if stage else None,
+            "skipped": skipped.to_dict(),
+            **contents,
+        }
+        run.log_artifact(output, "predict")
+        run.log_dict(manifest, "predict/manifest.json")
+        run.log_metrics({"predict_count": float(contents["count"]), "data_skipped_files": float(len(skipped))})
+        manifest["run_id"] = run.run_id
+    return manifest
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
+    row = check_predict_config(config)
+    torch.set_num_threads(config.num_threads)
+    hydra_cfg = HydraConfig.get()
+    tracker = Tracker(
+        tracking_uri(config.tracking.uri),
+        config.tracking.experiment,
+        os.environ.get(PARENT_RUN_ENV),
+        hydra_cfg.job.name,
+    )
+    failed = True
+    try:
+        manifest = run_predict(config, row, OmegaConf.to_yaml(cfg), list(hydra_cfg.overrides.task), tracker)
+        failed = False
+    finally:
+        tracker.close(failed=failed)
+    print(
+        f"wrote {manifest['output']}: {manifest['count']} {config.data.name} scenes predicted by row {manifest['row']} "
+        f"(K={manifest['num_modes']}, {manifest['num_future']} steps); MLflow run {manifest['run_id']}"
+    )
+
+
+if __name__ == "__main__":
+    main()
