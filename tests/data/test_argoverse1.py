@@ -13,6 +13,7 @@ from hybrid.data.argoverse1 import kinematics_from_positions, load_av1_csv
 from hybrid.data.errors import DataError
 from hybrid.data.scene import AgentType
 from hybrid.validation import ConfigError
+from tests.av1_files import write_test_obs
 
 
 @pytest.mark.parametrize(("folder", "count"), [("forecasting_sample", 5), ("real_dev", 491)])
@@ -156,3 +157,16 @@ def test_missing_file_names_the_file(tmp_path: Path):
     with pytest.raises(DataError, match="does not exist") as caught:
         load_av1_csv(tmp_path / "absent.csv")
     assert caught.value.problem == "missing_file" and str(tmp_path / "absent.csv") in str(caught.value)
+
+
+def test_observed_only_test_obs_file_loads_unless_the_future_is_required(shared_data: Path, tmp_path: Path):
+    source = sorted((shared_data / "av1" / "forecasting_sample").glob("*.csv"))[0]
+    path = write_test_obs(source, tmp_path / source.name)
+    full, observed = load_av1_csv(source), load_av1_csv(path, require_future=False)
+    assert (observed.num_steps, observed.current_step, observed.scene_id) == (50, 19, full.scene_id)
+    assert not observed.agents.valid[:, 20:].any() and observed.agents.valid[0, :20].all()
+    np.testing.assert_array_equal(observed.agents.position[0, :20], full.agents.position[0, :20])
+    np.testing.assert_allclose(observed.agents.velocity[0, :20], full.agents.velocity[0, :20], atol=1e-5)
+    with pytest.raises(DataError, match=r"20 distinct timestamps, expected 50 .*only the test split") as caught:
+        load_av1_csv(path)
+    assert caught.value.problem == "wrong_horizon" and str(path) in str(caught.value)

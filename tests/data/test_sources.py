@@ -14,8 +14,9 @@ from hybrid.data.argoverse2 import NUM_LANE_POINTS
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError
 from hybrid.data.scene import Agents, Lanes, Scene
-from hybrid.data.sources import assign_splits, load_splits
+from hybrid.data.sources import assign_splits, load_prediction_scenes, load_splits
 from hybrid.validation import ConfigError
+from tests.av1_files import write_test_obs
 
 
 @pytest.fixture
@@ -171,3 +172,31 @@ def test_config_mismatches_fail_naming_the_key(shared_data: Path, tmp_path: Path
         load_splits(_av1(shared_data / "av1", tmp_path, dt=0.2), progress=False)
     with pytest.raises(ConfigError, match=r"data\.root"):
         load_splits(_av1(tmp_path / "absent", tmp_path), progress=False)
+
+
+def test_observed_only_files_load_in_the_test_split_and_fail_in_a_scored_one(shared_data: Path, tmp_path: Path):
+    root = tmp_path / "av1"
+    _link_csvs(shared_data, root / "train", 2)
+    _link_csvs(shared_data, root / "val", 1)
+    sources = sorted((shared_data / "av1" / "forecasting_sample").glob("*.csv"))[:2]
+    test_obs = [write_test_obs(source, root / "test_obs" / source.name) for source in sources]
+    data = load_splits(_av1(root, tmp_path / "cache"), progress=False)
+    assert sorted(_ids(data.splits["test"])) == sorted(path.stem for path in test_obs)
+    assert not any(scene.agents.valid[:, 20:].any() for scene in data.splits["test"])
+    write_test_obs(sources[0], root / "val" / "observed_only.csv")
+    with pytest.raises(DataError, match="only the test split may lack the future") as caught:
+        load_splits(_av1(root, tmp_path / "cache"), progress=False)
+    assert caught.value.path == root / "val" / "observed_only.csv"
+
+
+def test_prediction_reads_every_test_file_or_every_file_of_a_flat_root(shared_data: Path, tmp_path: Path):
+    root = tmp_path / "av1"
+    _link_csvs(shared_data, root / "train", 2)
+    test = _link_csvs(shared_data, root / "test", 3)
+    scenes, skipped = load_prediction_scenes(_av1(root, tmp_path / "cache", num_test=1), progress=False)
+    assert sorted(_ids(scenes)) == sorted(path.stem for path in test) and not skipped  # num_test does not cap it
+    flat, _ = load_prediction_scenes(_av1(root / "train", tmp_path / "cache"), progress=False)
+    assert len(flat) == 2
+    (root / "test").rename(root / "elsewhere")
+    with pytest.raises(ConfigError, match="no test folder"):
+        load_prediction_scenes(_av1(root, tmp_path / "cache"), progress=False)
