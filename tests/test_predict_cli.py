@@ -1,0 +1,150 @@
+"""`python -m hybrid.predict` as a user types it: leaderboard files of a test split, and the predict run in MLflow."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
+
+from hybrid.config import register_configs, to_config
+from hybrid.predict import MissingTrainedStage, check_predict_config, run_predict
+from hybrid.tracking.runs import Tracker
+from tests.av1_files import write_test_obs
+from tests.cli import REPO, TINY, experiment_runs, run_train, train_env
+
+pytestmark = pytest.mark.slow
+register_configs()
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("predict")
+
+
+@pytest.fixture(scope="module")
+def av1_root(shared_data: Path, workspace: Path) -> Path:
+    """Released AV1 layout: train/ and val/ sequences, test_obs/ with observed-only files and one full file."""
+    root = workspace / "av1"
+    sample = sorted((shared_data / "av1" / "forecasting_sample").glob("*.csv"))
+    for split, files in (("train", sample[:3]), ("val", sample[3:])):
+        (root / split).mkdir(parents=True)
+        for path in files:
+            (root / split / path.name).symlink_to(path)
+    for path in sample[:2]:
+        write_test_obs(path, root / "test_obs" / path.name)
+    (root / "test_obs" / sample[2].name).symlink_to(sample[2])
+    return root
+
+
+def _uri(workspace: Path) -> str:
+    return f"sqlite:///{workspace / 'mlflow.db'}"
+
+
+def _overrides(workspace: Path, *overrides: str) -> list[str]:
+    return [f"data.cache_dir={workspace / 'data'}", f"work_dir={workspace / 'stages'}", *overrides]
+
+
+def predict_cli(workspace: Path, *overrides: str) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-m", "hybrid.predict", f"hydra.run.dir={workspace / 'outputs'}"]
+    return subprocess.run(
+        command + _overrides(workspace, *overrides),
+        cwd=workspace,
+        env=train_env(_uri(workspace)),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def predict_in_process(workspace: Path, *overrides: str) -> dict:
+    """The same as the CLI without a new interpreter: compose, validate, run."""
+    with initialize_config_dir(version_base="1.3", config_dir=str(REPO / "conf")):
+        cfg = compose("config", overrides=_overrides(workspace, *overrides))
+    config = to_config(cfg)
+    row = check_predict_config(config)
+    tracker = Tracker(_uri(workspace), config.tracking.experiment, None, "predict")
+    try:
+        return run_predict(config, row, OmegaConf.to_yaml(cfg), list(overrides), tracker)
+    finally:
+        tracker.close()
+
+
+def _predict_run(workspace: Path, run_id: str):
+    client = MlflowClient(_uri(workspace))
+    run = client.get_run(run_id)
+    local = Path(client.download_artifacts(run_id, "predict", str(workspace / "artifacts" / run_id)))
+    return run, json.loads((local / "manifest.json").read_text()), local
+
+
+def _h5(path: Path) -> np.ndarray:
+    with h5py.File(path, "r") as file:
+        return file["argoverse_forecasting"][:]
+
+
+def test_cv_on_av1_predicts_the_test_obs_folder_into_the_leaderboard_h5(workspace: Path, av1_root: Path):
+    output = workspace / "files" / "cv.h5"
+    result = predict_cli(workspace, "row=cv", "data=av1", f"data.root={av1_root}", f"predict.output={output}")
+    assert result.returncode == 0, result.stderr[-4000:]
+    ids = sorted(int(path.stem) for path in (av1_root / "test_obs").iterdir())
+    table = _h5(output)
+    assert table.shape == (len(ids) * 6 * 30, 4) and sorted(set(table[:, 0].astype(int))) == ids
+    assert np.allclose(table[:, 3].reshape(len(ids), 6, 30)[:, :, 0].sum(axis=1), 1.0)
+    run_id = result.stdout.strip().rsplit(" ", 1)[-1]
+    run, manifest, local = _predict_run(workspace, run_id)
+    assert run.info.status == "FINISHED" and run.data.tags["predicted_row"] == "cv"
+    assert (manifest["row"], manifest["count"], sorted(manifest["ids"])) == ("cv", len(ids), ids)
+    assert manifest["sha256"] == hashlib.sha256(output.read_bytes()).hexdigest()
+    assert (local / "cv.h5").read_bytes() == output.read_bytes()
+    assert not list(output.parent.glob(".*tmp"))
+
+
+def test_cv_on_av2_writes_a_parquet_that_av2_reads_back(workspace: Path, shared_data: Path):
+    pytest.importorskip("av2")
+    from av2.datasets.motion_forecasting.eval.submission import ChallengeSubmission
+
+    output = workspace / "files" / "cv.parquet"
+    root = shared_data / "av2" / "forecasting"
+    result = predict_cli(workspace, "row=cv", "data=av2", f"data.root={root}", f"predict.output={output}")
+    assert result.returncode == 0, result.stderr[-4000:]
+    submission = ChallengeSubmission.from_parquet(output)
+    assert sorted(submission.predictions) == sorted(path.name for path in root.iterdir())
+    for probabilities, trajectories in submission.predictions.values():
+        assert np.isclose(probabilities.sum(), 1.0) and all(t.shape == (6, 60, 2) for t in trajectories.values())
+
+
+def test_dl_row_predicts_with_the_trained_stage_by_config_hash_or_by_run_id(workspace: Path, av1_root: Path):
+    learned = ["row=dl", "data=av1", f"data.root={av1_root}", *TINY, "trainer.max_epochs=1"]
+    by_hash = workspace / "files" / "dl_hash.h5"
+    with pytest.raises(MissingTrainedStage, match=r"python -m hybrid\.train row=dl data=av1") as missing:
+        predict_in_process(workspace, *learned, f"predict.output={by_hash}")
+    assert "predict.run_id" in str(missing.value) and not by_hash.exists()
+
+    trained = run_train(workspace, _uri(workspace), *_overrides(workspace, *learned)[2:])
+    assert trained.returncode == 0, trained.stderr[-4000:]
+    manifest = predict_in_process(workspace, *learned, f"predict.output={by_hash}")
+    assert manifest["trained_stage"]["dl_stage"].startswith(str(workspace / "stages" / "dl"))
+
+    dl_run = next(r for r in experiment_runs(_uri(workspace), "hybrid") if r.data.tags.get("stage") == "dl")
+    by_run = workspace / "files" / "dl_run.h5"
+    flat_test_obs = av1_root / "test_obs"  # another data.root: another config hash, so only the run id finds it
+    result = predict_cli(
+        workspace,
+        "row=dl",
+        "data=av1",
+        f"data.root={flat_test_obs}",
+        f"predict.output={by_run}",
+        f"predict.run_id={dl_run.info.run_id}",
+    )
+    assert result.returncode == 0, result.stderr[-4000:]
+    np.testing.assert_array_equal(_h5(by_run), _h5(by_hash))  # the same checkpoint on the same sequences
+    probabilities = _h5(by_hash)[:, 3].reshape(-1, 6, 30)[:, :, 0]
+    assert np.allclose(probabilities.sum(axis=1), 1.0) and probabilities.std() > 0  # the model's, not uniform
