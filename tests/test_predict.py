@@ -1,0 +1,54 @@
+"""`hybrid.predict` in process: the hybrid row's composition, the one-row rule, the command it names to train."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hybrid.config import Config, StageConfig
+from hybrid.data.argoverse1 import load_av1_csv
+from hybrid.dl.config import ModelConfig, TrainerConfig
+from hybrid.dl.module import TrajectoryModule
+from hybrid.dl.predictor import DLPredictor
+from hybrid.eval.submission import write_leaderboard_file
+from hybrid.predict import TrainedStage, predict, predictor_row, train_command
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.rollout import RLPredictor
+from hybrid.validation import ConfigError
+from tests.av1_files import write_test_obs
+
+
+def test_hybrid_row_drives_the_dl_modes_key_positions_through_the_policy(shared_data: Path, tmp_path: Path):
+    files = sorted((shared_data / "av1" / "forecasting_sample").glob("*.csv"))[:2]
+    scenes = [load_av1_csv(write_test_obs(files[0], tmp_path / files[0].name), require_future=False)]
+    scenes.append(load_av1_csv(files[1]))
+    torch.manual_seed(0)
+    model = ModelConfig(dim=16, num_heads=2, num_temporal_layers=1, num_global_layers=1)
+    dl = DLPredictor(TrajectoryModule.from_configs(model, TrainerConfig()))
+    rl = RLPredictor.untrained(PolicyConfig(), EnvConfig(), RewardConfig(), RLConfig(num_threads=1))
+    prediction = predict(Config(), "hybrid", TrainedStage(dl, rl, {}), scenes)
+    decoded = dl.predict(scenes)
+    assert prediction.trajectories.shape == decoded.trajectories.shape == (len(decoded.scene_index), 6, 30, 2)
+    np.testing.assert_array_equal(prediction.probabilities, decoded.probabilities)  # the DL stage's modes
+    assert np.isfinite(prediction.trajectories).all()
+    assert not np.allclose(prediction.trajectories, decoded.trajectories)  # the policy drove, not the decoder
+    rows = zip(prediction.scene_index, prediction.agent_index, strict=True)
+    start = np.stack([scenes[s].agents.position[a, 19] for s, a in rows])
+    assert np.linalg.norm(prediction.trajectories[:, :, 0] - start[:, None], axis=-1).max() < 5.0  # world frame
+    contents = write_leaderboard_file(tmp_path / "hybrid.h5", "av1", prediction, scenes)
+    assert contents["ids"] == [int(files[0].stem), int(files[1].stem)]
+
+
+def test_one_predictor_row_is_required():
+    assert predictor_row(Config(stage=StageConfig(name="dl", rows=["dl"]))) == "dl"
+    for rows in (["cv", "lane_follow"], ["dl_spline"]):
+        with pytest.raises(ConfigError, match=r"stage\.rows.*row=cv\|lane_follow\|dl\|hybrid"):
+            predictor_row(Config(stage=StageConfig(name="hybrid", rows=rows)))
+
+
+def test_the_named_train_command_keeps_every_override_but_the_predict_ones():
+    overrides = ["row=hybrid", "data=av1", "data.root=/data/my av1", "predict.output=x.h5", "+predict.run_id=abc"]
+    assert train_command(overrides) == "python -m hybrid.train row=hybrid data=av1 'data.root=/data/my av1'"
