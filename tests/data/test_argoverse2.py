@@ -174,3 +174,19 @@ def test_bad_input_raises_data_error_naming_file_and_field(scenario_copy: Path, 
         load_av2_scenario(scenario_copy)
     assert caught.value.problem == problem
     assert str(scenario_copy / file_name) in str(caught.value) and named in str(caught.value)
+
+
+def test_observed_only_scenario_loads_unless_the_future_is_required(scenario_dir: Path, scenario_copy: Path):
+    path = next(scenario_copy.glob("scenario_*.parquet"))
+    frame = pd.read_parquet(path)
+    observed = frame[frame.timestep < 50].copy()
+    observed["end_timestamp"] = observed["start_timestamp"] + 49 * 100_000_000  # 10 Hz, in ns
+    observed["num_timestamps"] = 50
+    observed.to_parquet(path)
+    full, scene = load_av2_scenario(scenario_dir), load_av2_scenario(scenario_copy, require_future=False)
+    assert (scene.num_steps, scene.current_step) == (110, 49) and not scene.agents.valid[:, 50:].any()
+    np.testing.assert_array_equal(scene.agents.position[0, :50], full.agents.position[0, :50])
+    assert set(scene.agents.id[scene.agents.scored]) == set(full.agents.id[full.agents.scored])
+    with pytest.raises(DataError, match=r"'num_timestamps' is 50, expected 110 .*only the test split") as caught:
+        load_av2_scenario(scenario_copy)
+    assert caught.value.problem == "wrong_horizon"
