@@ -138,8 +138,8 @@ def file_sha256(path: Path) -> str:
 def check_predict_config(config: Config) -> str:
     """The row to predict with, once the config can give a valid leaderboard file (before any work)."""
     row = predictor_row(config)
-    cfg = config
-    check_leaderboard(cfg.data.name, cfg.predict.output, cfg.model.num_modes, cfg.data.num_future, "model.num_modes")
+    data = config.data
+    check_leaderboard(data.name, config.predict.output, config.model.num_modes, data.num_future, "model.num_modes")
     return row
 
 
