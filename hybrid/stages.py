@@ -22,18 +22,28 @@ from hybrid.config import Config
 from hybrid.data.prepare import card_files, ensure_card
 from hybrid.data.scene import Scene
 from hybrid.data.sources import LoadedData, load_splits
+from hybrid.errors import UserError
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor, SplinePredictor
 from hybrid.eval.evaluate import evaluate
 from hybrid.eval.figures import draw_dl_vs_hybrid
 from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
+from hybrid.filelock import file_lock
 from hybrid.rl.rollout import RLPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, git_state
+from hybrid.validation import ConfigError
 
 log = logging.getLogger(__name__)
 
 Results = dict[str, dict[str, float]]
+
+
+class NonFiniteMetrics(UserError):
+    """A predictor produced NaN or infinite positions: the row fails rather than log them."""
+
+    exit_code = 5
+    hint = "a trained stage diverged or the data holds extreme values: lower trainer.lr or check the input files"
 
 
 def config_hash(*sections: object) -> str:
@@ -76,7 +86,10 @@ class StageRunner:
         ensure_card(self.data)
         self.val: list[Scene] = self.data.splits["val"]
         if not self.val:
-            raise ValueError(f"the val split of data={cfg.data.name} is empty: nothing to evaluate")
+            raise ConfigError(
+                f"config key 'data.num_val' = {cfg.data.num_val}: the val split of data={cfg.data.name} is empty "
+                f"({self.data.cache_dir}), so there is nothing to evaluate"
+            )
         self.results: Results = {}
         config = dataclasses.asdict(cfg)
         config.pop("tracking")
@@ -87,12 +100,15 @@ class StageRunner:
         """Each row of the stage, skipping rows whose finished run (same config hash) is already in MLflow."""
         for kind in self.cfg.stage.rows:
             name = self._row_name(kind)
-            finished = self.tracker.finished_row(name, self.config_hash) if self.cfg.tracking.skip_finished else None
-            if finished is not None:
-                log.info("row %s: a finished run with config hash %s exists; skipping", name, self.config_hash)
-                self.results[name] = finished
-                continue
-            getattr(self, f"_row_{kind}")()
+            # a command started beside this one with the same config waits here, then skips the row
+            with file_lock(self.work_dir / "locks" / f"{name.replace('/', '_')}-{self.config_hash}.lock"):
+                skip = self.cfg.tracking.skip_finished
+                finished = self.tracker.finished_row(name, self.config_hash) if skip else None
+                if finished is not None:
+                    log.info("row %s: a finished run with config hash %s exists; skipping", name, self.config_hash)
+                    self.results[name] = finished
+                    continue
+                getattr(self, f"_row_{kind}")()
         return self.results
 
     def _row_name(self, kind: str) -> str:
@@ -165,11 +181,19 @@ class StageRunner:
     # ---- stage outputs, cached by config hash -----------------------------------------------
     def _dl_predictor(self, run: Run):
         from hybrid.dl.predictor import DLPredictor
-        from hybrid.dl.train import fit
 
         cfg = self.cfg
         out_dir = dl_output_dir(cfg)
         checkpoint = out_dir / "best.ckpt"
+        with file_lock(out_dir.with_name(f"{out_dir.name}.lock")):  # trained once, however many commands need it
+            self._ensure_dl_checkpoint(checkpoint, run)
+        run.log_artifact(checkpoint, "dl")
+        return DLPredictor.from_checkpoint(checkpoint)
+
+    def _ensure_dl_checkpoint(self, checkpoint: Path, run: Run) -> None:
+        from hybrid.dl.train import fit
+
+        cfg = self.cfg
         if checkpoint.exists():
             log.info("DL stage: reusing %s", checkpoint)
         else:
@@ -182,7 +206,7 @@ class StageRunner:
                 cfg.model,
                 cfg.trainer,
                 seed=cfg.seed,
-                out_dir=out_dir,
+                out_dir=checkpoint.parent,
                 logger=mlflow_logger(self.tracker, run),
                 num_workers=cfg.data.num_workers,
             )
@@ -190,8 +214,6 @@ class StageRunner:
             shutil.copyfile(best, tmp)
             tmp.replace(checkpoint)
             run.log_metrics({"dl_train_seconds": time.perf_counter() - started})
-        run.log_artifact(checkpoint, "dl")
-        return DLPredictor.from_checkpoint(checkpoint)
 
     def _key_positions(self, predictor, run: Run, split: str = "val") -> KeyPositions:
         """Raw and calibrated key positions of a split, as the artifact the RL and hybrid stages read."""
@@ -205,11 +227,17 @@ class StageRunner:
         return keys
 
     def _rl_predictor(self, run: Run) -> RLPredictor:
+        cfg = self.cfg
+        model = rl_output_dir(cfg) / "policy.zip"
+        with file_lock(model.parent.with_name(f"{model.parent.name}.lock")):
+            self._ensure_rl_policy(model, run)
+        run.log_artifact(model, "rl")
+        return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
+
+    def _ensure_rl_policy(self, model: Path, run: Run) -> None:
         from hybrid.rl.ppo import train_policy
 
         cfg = self.cfg
-        out_dir = rl_output_dir(cfg)
-        model = out_dir / "policy.zip"
         if model.exists():
             log.info("RL stage: reusing %s", model)
         else:
@@ -222,14 +250,12 @@ class StageRunner:
                 cfg.reward,
                 cfg.rl,
                 seed=cfg.seed,
-                out_dir=out_dir,
+                out_dir=model.parent,
                 log_metrics=run.log_metrics,
             )
             if trained != model:
                 trained.replace(model)
             run.log_metrics({"rl_train_seconds": time.perf_counter() - started})
-        run.log_artifact(model, "rl")
-        return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
 
     def _goal_reach(self, trajectories: np.ndarray, keys: KeyPositions) -> float:
         return goal_reach_rate(trajectories, keys.calibrated, keys.steps, self.cfg.eval.miss_threshold)
@@ -296,7 +322,7 @@ class StageRunner:
         metrics["data_skipped_files"] = float(len(self.data.skipped))
         bad = [k for k, v in metrics.items() if not np.isfinite(v)]
         if bad:
-            raise FloatingPointError(f"row {row}: non-finite metrics {bad}")
+            raise NonFiniteMetrics(f"row {row}: non-finite metrics {bad}; nothing was logged for them")
         run.log_metrics(metrics)
         self.results[row] = metrics
 

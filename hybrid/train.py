@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from hybrid.config import Config, register_configs, to_config
+from hybrid.errors import exit_on_user_error
 from hybrid.stages import Results, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import Tracker, tracking_uri
@@ -59,6 +60,7 @@ def train_dl_as_ddp_worker(config: Config) -> None:
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@exit_on_user_error("hybrid.train")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
     torch.set_num_threads(config.num_threads)
@@ -68,12 +70,12 @@ def main(cfg: DictConfig) -> None:
     uri = tracking_uri(config.tracking.uri)
     hydra_cfg = HydraConfig.get()
     tracker = Tracker(uri, config.tracking.experiment, os.environ.get(PARENT_RUN_ENV), hydra_cfg.job.name)
-    failed = True
     try:
         results = run_stage(config, OmegaConf.to_yaml(cfg), tracker)
-        failed = False
-    finally:
-        tracker.close(failed=failed)
+    except BaseException as error:
+        tracker.fail(error)
+        raise
+    tracker.close()
     print_results(
         results,
         f"{config.stage.name} · {config.data.name} · profile={config.profile_name} · seed={config.seed}",

@@ -4,9 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+from hybrid.errors import UserError
 
-class ConfigError(ValueError):
+
+class ConfigError(UserError, ValueError):
     """A config value is outside what the code accepts."""
+
+    exit_code = 2
+    hint = "fix the value on the command line or in conf/ (`--cfg job` prints the composed config)"
 
 
 def check_range(key: str, value: float, low: float | None = None, high: float | None = None) -> None:

@@ -6,13 +6,18 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hybrid.errors import UserError
 
-class DataError(ValueError):
+
+class DataError(UserError, ValueError):
     """A data file cannot be turned into a Scene; the message names the file and the field.
 
     `problem` is a short category (e.g. "nan_coordinates") so that skipped files can be counted
     by kind; `detail` says where exactly (column, row, track).
     """
+
+    exit_code = 3
+    hint = "fix or remove the file, or set data.skip_invalid=true to skip bad files (counted, reported and logged)"
 
     def __init__(self, path: str | Path, problem: str, detail: str) -> None:
         self.path = Path(path)

@@ -27,6 +27,7 @@ from hybrid.data.cache import config_hash, read_cache, read_manifest, write_cach
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError, SkipReport
 from hybrid.data.scene import Scene
+from hybrid.filelock import file_lock
 from hybrid.validation import ConfigError
 
 SPLITS = ("train", "val", "test")
@@ -64,23 +65,29 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
         ]
     key = data_hash(cfg, fingerprint)
     cache_dir = Path(cfg.cache_dir) / key
-
-    cached = read_cache(cache_dir, key)
-    if cached is not None:
-        cached = {split: cached[split] for split in SPLITS}
-        skipped = SkipReport.from_dict(read_manifest(cache_dir).extra["skipped"])
-        log.info("loaded %s scenes from %s", {s: len(v) for s, v in cached.items()}, cache_dir)
-        return LoadedData(cached, key, skipped, cache_dir)
-
-    if cfg.name == "synthetic":
-        splits, skipped = _generate(cfg, progress), SkipReport()
-    else:
-        splits, skipped = _parse(cfg, items, progress)
-    if skipped:
-        log.warning("%s: %s", cfg.name, skipped.summary())
-    write_cache(cache_dir, splits, key, extra={"source": cfg.name, "skipped": skipped.to_dict()})
+    with file_lock(cache_dir.with_name(f"{key}.lock")):  # commands started together build it once
+        loaded = _read_loaded(cache_dir, key)  # built by another command while this one waited
+        if loaded is not None:
+            return loaded
+        if cfg.name == "synthetic":
+            splits, skipped = _generate(cfg, progress), SkipReport()
+        else:
+            splits, skipped = _parse(cfg, items, progress)
+        if skipped:
+            log.warning("%s: %s", cfg.name, skipped.summary())
+        write_cache(cache_dir, splits, key, extra={"source": cfg.name, "skipped": skipped.to_dict()})
     log.info("cached %s scenes in %s", {s: len(v) for s, v in splits.items()}, cache_dir)
     return LoadedData(splits, key, skipped, cache_dir)
+
+
+def _read_loaded(cache_dir: Path, key: str) -> LoadedData | None:
+    cached = read_cache(cache_dir, key)
+    if cached is None:
+        return None
+    cached = {split: cached[split] for split in SPLITS}
+    skipped = SkipReport.from_dict(read_manifest(cache_dir).extra["skipped"])
+    log.info("loaded %s scenes from %s", {s: len(v) for s, v in cached.items()}, cache_dir)
+    return LoadedData(cached, key, skipped, cache_dir)
 
 
 def data_hash(cfg: DataConfig, fingerprint: list) -> str:

@@ -7,10 +7,10 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 from mlflow.entities import RunStatus
-from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig
 
-from hybrid.tracking.runs import mark_dead_runs, prepare_experiment, process_tags, tracking_uri
+from hybrid.errors import exit_on_user_error
+from hybrid.tracking.runs import ERROR_TAG, mark_dead_runs, open_client, prepare_experiment, process_tags, tracking_uri
 
 PARENT_RUN_ENV = "HYBRID_MLFLOW_PARENT_RUN_ID"
 
@@ -19,10 +19,11 @@ class MlflowSweepCallback(Callback):
     """Creates the store, the experiment and the sweep's parent run once, then hands the parent's id
     to every job through the environment (inherited by joblib, submitit and SLURM workers)."""
 
+    @exit_on_user_error("hybrid.train")
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         uri = tracking_uri(config.tracking.uri)
         experiment = config.tracking.experiment
-        client = MlflowClient(uri)
+        client = open_client(uri)
         experiment_id = prepare_experiment(uri, experiment)
         killed = mark_dead_runs(client, experiment_id)
         if killed:
@@ -33,7 +34,10 @@ class MlflowSweepCallback(Callback):
         os.environ[PARENT_RUN_ENV] = run.info.run_id
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        """FINISHED, unless a job recorded an error on the parent (a job in another process cannot
+        end the sweep itself, so its failure is read back from the run)."""
         run_id = os.environ.pop(PARENT_RUN_ENV, None)
         if run_id is not None:
-            client = MlflowClient(tracking_uri(config.tracking.uri))
-            client.set_terminated(run_id, RunStatus.to_string(RunStatus.FINISHED))
+            client = open_client(tracking_uri(config.tracking.uri))
+            failed = ERROR_TAG in client.get_run(run_id).data.tags
+            client.set_terminated(run_id, RunStatus.to_string(RunStatus.FAILED if failed else RunStatus.FINISHED))

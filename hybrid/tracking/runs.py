@@ -7,6 +7,7 @@ run, so that jobs sharing one process (Hydra's basic launcher) never leak state 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import platform
 import subprocess
@@ -22,12 +23,24 @@ import mlflow
 from mlflow.entities import Metric, Param, RunStatus, RunTag
 from mlflow.tracking import MlflowClient
 
+from hybrid.errors import UserError
+from hybrid.filelock import file_lock
+
 DEFAULT_URI = "sqlite:///mlflow.db"
+ERROR_TAG = "error"  # on a parent run: why its job (or one job of its sweep) failed
+
+log = logging.getLogger(__name__)
 _MAX_BATCH = 900  # MLflow's log_batch accepts at most 1000 entries
 
 
-class TrackingUnavailable(RuntimeError):
+class TrackingUnavailable(UserError, RuntimeError):
     """The tracking server cannot be reached: fail before any work starts."""
+
+    exit_code = 4
+    hint = (
+        "start the server or point MLFLOW_TRACKING_URI at a reachable one, then rerun the same command: "
+        "finished rows are skipped and training resumes from its checkpoints"
+    )
 
 
 def tracking_uri(configured: str | None = None) -> str:
@@ -35,22 +48,52 @@ def tracking_uri(configured: str | None = None) -> str:
     return os.environ.get("MLFLOW_TRACKING_URI") or configured or DEFAULT_URI
 
 
+def sqlite_path(uri: str) -> Path | None:
+    """The database file of a `sqlite:///` URI (relative to the working directory, or absolute)."""
+    return Path(uri.removeprefix("sqlite:///")) if uri.startswith("sqlite:///") else None
+
+
+def check_reachable(uri: str) -> None:
+    """A tracking server must answer its health check; file and sqlite stores always can."""
+    if not uri.startswith(("http://", "https://")):
+        return
+    try:
+        with urllib.request.urlopen(f"{uri.rstrip('/')}/health", timeout=5):
+            pass
+    except OSError as error:
+        raise TrackingUnavailable(f"MLflow tracking server {uri} is unreachable: {error}") from error
+
+
+@contextmanager
+def store_lock(uri: str) -> Iterator[None]:
+    """Serialise store creation and experiment creation between processes sharing one sqlite file:
+    two commands migrating a fresh `mlflow.db` at once make one of them fail inside alembic."""
+    path = sqlite_path(uri)
+    if path is None:  # a server serialises its own writes
+        yield
+        return
+    with file_lock(path.with_name(f"{path.name}-lock")):
+        yield
+
+
+def open_client(uri: str) -> MlflowClient:
+    """A client on a store that exists: created (and migrated) by one process at a time."""
+    check_reachable(uri)
+    with store_lock(uri):
+        return MlflowClient(uri)
+
+
 def prepare_experiment(uri: str, experiment: str) -> str:
     """Create the store and the experiment once, before parallel jobs race to do it."""
-    if uri.startswith(("http://", "https://")):
+    client = open_client(uri)
+    with store_lock(uri):
+        found = client.get_experiment_by_name(experiment)
+        if found is not None:
+            return found.experiment_id
         try:
-            with urllib.request.urlopen(f"{uri.rstrip('/')}/health", timeout=5):
-                pass
-        except OSError as error:
-            raise TrackingUnavailable(f"MLflow tracking server {uri} is unreachable: {error}") from error
-    client = MlflowClient(uri)
-    found = client.get_experiment_by_name(experiment)
-    if found is not None:
-        return found.experiment_id
-    try:
-        return client.create_experiment(experiment)
-    except mlflow.exceptions.MlflowException:  # another process created it first
-        return client.get_experiment_by_name(experiment).experiment_id
+            return client.create_experiment(experiment)
+        except mlflow.exceptions.MlflowException:  # another host created it first (a shared server)
+            return client.get_experiment_by_name(experiment).experiment_id
 
 
 def mark_dead_runs(client: MlflowClient, experiment_id: str) -> int:
@@ -163,7 +206,7 @@ class Tracker:
 
     def __init__(self, uri: str, experiment: str, parent_run_id: str | None, job_name: str) -> None:
         self.uri = uri
-        self.client = MlflowClient(uri)
+        self.client = open_client(uri)
         self.experiment_id = prepare_experiment(uri, experiment)
         self.owns_parent = parent_run_id is None
         if parent_run_id is None:
@@ -201,7 +244,18 @@ class Tracker:
         )
         return dict(runs[0].data.metrics) if runs else None
 
-    def close(self, failed: bool = False) -> None:
+    def close(self) -> None:
+        """The job's own parent ends FINISHED; a sweep's parent is ended by the sweep callback."""
         if self.owns_parent:
-            status = RunStatus.FAILED if failed else RunStatus.FINISHED
-            self.client.set_terminated(self.parent.run_id, RunStatus.to_string(status))
+            self.client.set_terminated(self.parent.run_id, RunStatus.to_string(RunStatus.FINISHED))
+
+    def fail(self, error: BaseException) -> None:
+        """Record why the job failed on the parent run and end it FAILED, the sweep's parent included:
+        Hydra ends a sweep on the first failed job without calling the sweep callback's end hook."""
+        if isinstance(error, TrackingUnavailable):
+            return  # the store is what failed; the next run marks the dead parent KILLED
+        try:
+            self.parent.set_tags({ERROR_TAG: f"{type(error).__name__}: {error}"[:5000]})
+            self.client.set_terminated(self.parent.run_id, RunStatus.to_string(RunStatus.FAILED))
+        except Exception as tracking_error:  # the original error matters more than this one
+            log.warning("could not record the failure on run %s: %s", self.parent.run_id, tracking_error)
