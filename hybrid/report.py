@@ -22,7 +22,8 @@ import numpy as np
 import yaml
 from mlflow.tracking import MlflowClient
 
-from hybrid.tracking.runs import tracking_uri
+from hybrid.errors import UserError, exit_on_user_error
+from hybrid.tracking.runs import open_client, tracking_uri
 
 ABLATIONS_DIR = Path(__file__).resolve().parents[1] / "ablations"
 HIGHER_IS_BETTER = ("DAC", "feasible_rate", "goal_reach_rate")
@@ -441,7 +442,7 @@ def download_panel(client: MlflowClient, tables: dict[str, TableData], out: Path
 
 
 def generate(out: Path, uri: str, command: str, profile: str | None = None) -> list[Path]:
-    client = MlflowClient(uri)
+    client = open_client(uri)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     tables = {spec["name"]: collect(client, spec, profile) for spec in load_specs()}
     written: list[Path] = []
@@ -507,6 +508,14 @@ def describe_file(path: Path) -> str:
     return "table: ours (mean ± std, n seeds) beside the paper's value and the difference"
 
 
+class MissingRuns(UserError):
+    """The store holds no finished run for what was asked."""
+
+    exit_code = 6
+    hint = "run the table's sweep first (see the README's command table), or pass the --tracking-uri that holds it"
+
+
+@exit_on_user_error("hybrid.report")
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("reports"))
@@ -517,6 +526,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     uri = tracking_uri(args.tracking_uri)
     if args.metrics:
+        tables = sorted(spec["name"] for spec in load_specs())
+        if args.metrics not in tables:
+            parser.error(f"--metrics: unknown table {args.metrics!r}; ablations/ defines {tables}")
         out = args.metrics_out or Path("metrics") / f"{args.metrics}.json"
         write_metrics(args.metrics, out, uri, args.profile)
         return
@@ -527,12 +539,10 @@ def main(argv: list[str] | None = None) -> None:
 
 def write_metrics(name: str, path: Path, uri: str, profile: str | None = None) -> None:
     """One table's means and stds as a flat JSON: what `dvc metrics show` compares between runs."""
-    specs = {spec["name"]: spec for spec in load_specs()}
-    if name not in specs:
-        raise SystemExit(f"unknown table {name!r}; ablations/ defines {sorted(specs)}")
-    table = collect(MlflowClient(uri), specs[name], profile)
+    spec = next(spec for spec in load_specs() if spec["name"] == name)
+    table = collect(open_client(uri), spec, profile)
     if not table.cells:
-        raise SystemExit(f"no finished runs for table {name!r} (profile {profile or 'any'}) in {uri}")
+        raise MissingRuns(f"no finished runs for table {name!r} (profile {profile or 'any'}) in {uri}")
     flat = {
         f"{row}.{column}.{stat}": round(getattr(cell, stat), 6)
         for row, columns in sorted(table.cells.items())

@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from av2.datasets.motion_forecasting.data_schema import ObjectType, TrackCategory
 from av2.datasets.motion_forecasting.scenario_serialization import load_argoverse_scenario_parquet
 from av2.map.map_api import ArgoverseStaticMap
@@ -27,6 +28,37 @@ AV2_NUM_FUTURE = 60
 AV2_DT = 0.1
 NUM_LANE_POINTS = 20  # the same P as the synthetic generator, so models see one lane shape
 TURN_THRESHOLD = np.deg2rad(30.0)  # heading change along a lane beyond which it counts as a turn
+# the columns av2's loader reads, those that hold one value per scenario, and the dtypes it needs
+SCENARIO_COLUMNS = (
+    "observed",
+    "track_id",
+    "object_type",
+    "object_category",
+    "timestep",
+    "position_x",
+    "position_y",
+    "heading",
+    "velocity_x",
+    "velocity_y",
+    "scenario_id",
+    "start_timestamp",
+    "end_timestamp",
+    "num_timestamps",
+    "focal_track_id",
+    "city",
+)
+SCENARIO_CONSTANTS = ("scenario_id", "start_timestamp", "end_timestamp", "num_timestamps", "focal_track_id", "city")
+DTYPE_KINDS = {"boolean": "b", "integer": "iu", "numeric": "iuf"}  # numpy dtype kinds
+SCENARIO_DTYPES = {
+    "observed": "boolean",
+    "object_category": "integer",
+    "timestep": "integer",
+    "num_timestamps": "integer",
+    **dict.fromkeys(("start_timestamp", "end_timestamp"), "numeric"),
+    **dict.fromkeys(("position_x", "position_y", "heading", "velocity_x", "velocity_y"), "numeric"),
+}
+OBJECT_TYPE_VALUES = {member.value for member in ObjectType}
+TRACK_CATEGORY_VALUES = {member.value for member in TrackCategory}
 OBJECT_TYPES = {
     ObjectType.VEHICLE: AgentType.VEHICLE,
     ObjectType.PEDESTRIAN: AgentType.PEDESTRIAN,
@@ -55,9 +87,10 @@ def load_av2_scenario(
     scenario_path = _only_file(scenario_dir, "scenario_*.parquet")
     map_path = _only_file(scenario_dir, "log_map_archive_*.json")
 
+    check_scenario_table(read_scenario_table(scenario_path), scenario_path)
     try:
         scenario = load_argoverse_scenario_parquet(scenario_path)
-    except Exception as error:  # pyarrow/pandas/av2 raise many types for a truncated or foreign file
+    except Exception as error:  # anything the checks above did not foresee still names the file
         raise DataError(
             scenario_path, "unreadable", f"cannot read scenario ({type(error).__name__}: {error})"
         ) from None
@@ -78,6 +111,61 @@ def load_av2_scenario(
         drivable_area=map_drivable_area(static_map, map_path),
         metadata={"file": str(scenario_path), "map_file": str(map_path)},
     )
+
+
+def read_scenario_table(path: Path) -> pd.DataFrame:
+    try:
+        return pd.read_parquet(path)
+    except Exception as error:  # pyarrow raises many types for a truncated or foreign file
+        raise DataError(path, "unreadable", f"not a readable parquet file ({type(error).__name__}: {error})") from None
+
+
+def check_scenario_table(frame: pd.DataFrame, path: Path) -> None:
+    """What av2's `load_argoverse_scenario_parquet` assumes without checking, checked in words.
+
+    It reads the scenario's fields from the row labelled 0, groups states by `track_id` taking each
+    track's type and category from its first row, and interpolates `num_timestamps` timestamps; a file
+    that breaks one of these either fails inside it with a message that names no field, or loads wrong.
+    """
+    missing = [column for column in SCENARIO_COLUMNS if column not in frame.columns]
+    if missing:
+        raise DataError(path, "missing_column", f"columns {missing} are missing (av2 scenario schema)")
+    if frame.empty:
+        raise DataError(path, "empty", "the scenario table has no rows")
+    if not frame.index.is_unique or 0 not in frame.index:
+        raise DataError(
+            path, "bad_index", "the stored row index must be unique and hold 0 (av2 reads the scenario fields at 0)"
+        )
+    for column, kind in SCENARIO_DTYPES.items():
+        dtype = frame[column].dtype
+        if getattr(dtype, "kind", "O") not in DTYPE_KINDS[kind]:
+            raise DataError(path, "wrong_dtype", f"column {column!r} has dtype {dtype}, expected {kind}")
+    for column in SCENARIO_CONSTANTS:
+        values = frame[column].unique()
+        if len(values) != 1:
+            raise DataError(path, "inconsistent", f"column {column!r} holds {len(values)} values, one per scenario")
+    num_timestamps = int(frame["num_timestamps"].iloc[0])
+    timestep = frame["timestep"].to_numpy()
+    if timestep.min() < 0 or timestep.max() >= num_timestamps:
+        raise DataError(
+            path,
+            "timestep_out_of_range",
+            f"column 'timestep' spans [{timestep.min()}, {timestep.max()}], outside [0, {num_timestamps}) "
+            "given by 'num_timestamps'",
+        )
+    for column, allowed in (("object_type", OBJECT_TYPE_VALUES), ("object_category", TRACK_CATEGORY_VALUES)):
+        unknown = set(frame[column].unique()) - allowed
+        if unknown:
+            raise DataError(
+                path, "unknown_type", f"column {column!r} holds {sorted(map(str, unknown))}, not av2 values"
+            )
+        per_track = frame.groupby("track_id")[column].nunique()
+        if (per_track > 1).any():
+            track = per_track.index[np.argmax(per_track.to_numpy() > 1)]
+            raise DataError(path, "inconsistent", f"column {column!r} changes within track {track!r}")
+    focal = frame["focal_track_id"].iloc[0]
+    if not (frame["track_id"] == focal).any():
+        raise DataError(path, "missing_agent", f"field 'focal_track_id' {focal!r} has no rows in column 'track_id'")
 
 
 def _only_file(directory: Path, pattern: str) -> Path:

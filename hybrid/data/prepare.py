@@ -18,6 +18,7 @@ from omegaconf import DictConfig
 from hybrid.config import register_configs, to_config
 from hybrid.data.describe import CARD_FILES, write_card
 from hybrid.data.sources import LoadedData, load_splits
+from hybrid.errors import exit_on_user_error
 
 register_configs()
 
@@ -46,6 +47,7 @@ def data_metrics(loaded: LoadedData, card: dict) -> dict[str, float]:
 
 
 @hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
+@exit_on_user_error("hybrid.data.prepare")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)
     loaded = load_splits(config.data)

@@ -234,6 +234,18 @@ def _av2_frame_mutation(name: str, frame: pd.DataFrame, rng: np.random.Generator
         frame.loc[frame.index[rng.integers(len(frame))], "timestep"] = pick(rng, [-5, 110, 10**9])
     elif name == "wrong_num_timestamps":
         frame["num_timestamps"] = pick(rng, [0, 91, 111])
+    elif name == "float_timestep":
+        frame["timestep"] = frame["timestep"].astype(float)
+    elif name == "text_num_timestamps":
+        frame["num_timestamps"] = frame["num_timestamps"].astype(str)
+    elif name == "two_cities":
+        frame.loc[frame.index[rng.integers(len(frame))], "city"] = "atlantis"
+    elif name == "mixed_object_type":  # one state of a track takes another valid type
+        rows = np.flatnonzero(tracks == pick(rng, [track, focal]))
+        current = frame["object_type"].iloc[rows[-1]]
+        frame.loc[frame.index[rows[-1]], "object_type"] = "bus" if current != "bus" else "vehicle"
+    elif name == "repeated_index":  # written with its index: av2 reads the scenario fields at label 0
+        frame.index = np.arange(len(frame)) // 2
     elif name == "missing_focal":
         frame = frame[tracks != focal]
     elif name == "drop_column":
@@ -282,6 +294,11 @@ AV2_FRAME_MUTATIONS = (
     "huge_coordinates",
     "timestep_out_of_range",
     "wrong_num_timestamps",
+    "float_timestep",
+    "text_num_timestamps",
+    "two_cities",
+    "mixed_object_type",
+    "repeated_index",
     "missing_focal",
     "drop_column",
 )
@@ -323,7 +340,7 @@ def _write_av2(frame: pd.DataFrame, archive: dict, mutations: list[str], seed: i
     for name in sorted(set(mutations) & set(AV2_MAP_MUTATIONS), key=AV2_MAP_MUTATIONS.index):
         archive = _av2_map_mutation(name, archive, rng)
     buffer = io.BytesIO()
-    frame.to_parquet(buffer, index=False)
+    frame.to_parquet(buffer, index="repeated_index" in mutations)
     parquet, map_json = buffer.getvalue(), json.dumps(archive).encode()
     for name in mutations:
         if name == "truncated_parquet":
@@ -469,3 +486,27 @@ def test_invalid_config_fails_fast_naming_the_key(tmp_path: Path):
     assert "reward.alpha" in result.stderr, result.stderr[-2000:]
     assert not (tmp_path / "data").exists() and not (tmp_path / "stages").exists()  # no work started
     assert elapsed < 60, f"took {elapsed:.0f} s to reject a bad value"
+
+
+# ---- inputs av2's own parser mishandles: each rejection says what is wrong, in words -----------------
+@pytest.mark.parametrize(
+    ("mutation", "problem", "words"),
+    [
+        ("repeated_index", "bad_index", "index must be unique"),
+        ("float_timestep", "wrong_dtype", "column 'timestep' has dtype float64, expected integer"),
+        ("text_num_timestamps", "wrong_dtype", "column 'num_timestamps'"),
+        ("two_cities", "inconsistent", "column 'city' holds 2 values"),
+        ("mixed_object_type", "inconsistent", "column 'object_type' changes within track"),
+        ("unknown_type", "unknown_type", "spaceship"),
+        ("timestep_out_of_range", "timestep_out_of_range", "column 'timestep' spans"),
+        ("missing_focal", "missing_agent", "focal_track_id"),
+        ("drop_column", "missing_column", "are missing"),
+    ],
+)
+def test_av2_table_checks_name_the_problem_before_the_official_parser(av2_source, mutation, problem, words):
+    frame, archive, _ = av2_source
+    directory = _write_av2(frame, archive, [mutation], seed=3)
+    with pytest.raises(DataError) as failure:
+        load_av2_scenario(directory)
+    assert failure.value.problem == problem, str(failure.value)
+    assert words in str(failure.value) and f"scenario_{AV2_ID}.parquet" in str(failure.value)
