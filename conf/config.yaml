@@ -23,10 +23,10 @@ seed: 0
 hydra:
   job:
     chdir: false
-  run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  run:  # the pid keeps commands started in the same second apart
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${pid:}
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}-${pid:}
     subdir: ${hydra.job.num}
   callbacks:
     mlflow_sweep:

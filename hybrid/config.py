@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 from hydra.core.config_store import ConfigStore
@@ -65,6 +66,7 @@ class Config:
 
 def register_configs() -> None:
     ConfigStore.instance().store(name="base_config", node=Config)
+    OmegaConf.register_new_resolver("pid", os.getpid, replace=True, use_cache=True)  # names the Hydra output folder
 
 
 def to_config(cfg: DictConfig) -> Config:

@@ -86,9 +86,10 @@ class StageRunner:
         ensure_card(self.data)
         self.val: list[Scene] = self.data.splits["val"]
         if not self.val:
+            where = f"data.root={cfg.data.root} holds no val scenes" if cfg.data.root else "it was asked for 0 scenes"
             raise ConfigError(
                 f"config key 'data.num_val' = {cfg.data.num_val}: the val split of data={cfg.data.name} is empty "
-                f"({self.data.cache_dir}), so there is nothing to evaluate"
+                f"({where}), so there is nothing to evaluate"
             )
         self.results: Results = {}
         config = dataclasses.asdict(cfg)

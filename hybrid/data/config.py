@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hybrid.validation import check_choice, check_range
+from hybrid.validation import ConfigError, check_choice, check_range
 
 SYNTHETIC_FAMILIES = ("straight", "curved", "intersection", "t_junction", "merge")
 
@@ -33,7 +33,7 @@ class SyntheticConfig:
             check_choice("data.synthetic.families", name, SYNTHETIC_FAMILIES)
             check_range(f"data.synthetic.families.{name}", weight, 0.0)
         if not any(w > 0 for w in self.families.values()):
-            raise ValueError("config key 'data.synthetic.families' needs at least one family with weight > 0")
+            raise ConfigError("config key 'data.synthetic.families' needs at least one family with weight > 0")
 
 
 @dataclass
@@ -55,7 +55,7 @@ class DataConfig:
     def __post_init__(self) -> None:
         check_choice("data.name", self.name, ("synthetic", "av1", "av2"))
         if self.name != "synthetic" and not self.root:
-            raise ValueError(f"config key 'data.root' must point at the {self.name} dataset (data={self.name})")
+            raise ConfigError(f"config key 'data.root' must point at the {self.name} dataset (data={self.name})")
         check_range("data.num_observed", self.num_observed, 2, 200)
         check_range("data.num_future", self.num_future, 1, 200)
         check_range("data.dt", self.dt, 1e-3, 1.0)

@@ -16,6 +16,7 @@ from hybrid.data.dataset import make_loader
 from hybrid.data.scene import Scene
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.dl.module import TrajectoryModule
+from hybrid.validation import ConfigError
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
@@ -31,17 +32,17 @@ class AtomicCheckpointIO(TorchCheckpointIO):
 def check_scenes(scenes: list[Scene], model_cfg: ModelConfig, split: str) -> None:
     """Every scene must match the horizon the model is built for; fail naming the scene and field."""
     if not scenes:
-        raise ValueError(f"{split}: no scenes to train or validate on")
+        raise ConfigError(f"config key 'data.num_{split}': the {split} split is empty, nothing to train or validate on")
     for scene in scenes:
         if scene.num_observed != model_cfg.num_observed:
-            raise ValueError(
-                f"{split} scene {scene.scene_id}: num_observed {scene.num_observed} != model.num_observed "
-                f"{model_cfg.num_observed}"
+            raise ConfigError(
+                f"config key 'model.num_observed' = {model_cfg.num_observed}: {split} scene {scene.scene_id} "
+                f"has num_observed {scene.num_observed}"
             )
         if scene.num_future != model_cfg.num_future:
-            raise ValueError(
-                f"{split} scene {scene.scene_id}: num_future {scene.num_future} != model.num_future "
-                f"{model_cfg.num_future}"
+            raise ConfigError(
+                f"config key 'model.num_future' = {model_cfg.num_future}: {split} scene {scene.scene_id} "
+                f"has num_future {scene.num_future}"
             )
 
 
@@ -83,8 +84,9 @@ def fit(
     check_scenes(train_scenes, model_cfg, "train")
     check_scenes(val_scenes, model_cfg, "val")
     if not any((s.agents.focal & s.agents.valid[:, s.current_step] & s.agents.valid[:, -1]).any() for s in val_scenes):
-        raise ValueError(
-            "val: no scene has a focal agent observed now with a valid final step, val_minFDE is undefined"
+        raise ConfigError(
+            "config key 'data.num_val': no val scene has a focal agent observed now with a valid final step, "
+            "so val_minFDE is undefined"
         )
     L.seed_everything(seed, workers=True)
     torch.set_num_threads(cpu_threads())

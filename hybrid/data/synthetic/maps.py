@@ -16,6 +16,7 @@ from scipy.spatial import ConvexHull
 
 from hybrid.data.config import SYNTHETIC_FAMILIES
 from hybrid.data.scene import NO_LANE, DrivableArea, Lanes, TrafficLight, TurnDirection
+from hybrid.validation import ConfigError
 
 FAMILIES = SYNTHETIC_FAMILIES
 LANE_POINTS = 20  # every lane of every synthetic scene is resampled to this many points
@@ -106,7 +107,7 @@ def make_map(family: str, rng: np.random.Generator, horizon_s: float) -> RoadMap
         "merge": _highway_merge,
     }
     if family not in builders:
-        raise ValueError(f"config key 'data.synthetic.families' has unknown family {family!r}; use {FAMILIES}")
+        raise ConfigError(f"config key 'data.synthetic.families' has unknown family {family!r}; use {FAMILIES}")
     builder = _Builder(family)
     builders[family](builder, rng, horizon_s)
     road = builder.build(rotation=rng.uniform(-np.pi, np.pi), origin=rng.uniform(-200.0, 200.0, 2))
