@@ -39,8 +39,8 @@ log = logging.getLogger(__name__)
 Results = dict[str, dict[str, float]]
 
 
-class NonFiniteMetrics(UserError):
-    """A predictor produced NaN or infinite positions: the row fails rather than log them."""
+class NonFiniteResult(UserError):
+    """A predictor produced NaN or infinite positions or metrics: the row fails rather than log them."""
 
     exit_code = 5
     hint = "a trained stage diverged or the data holds extreme values: lower trainer.lr or check the input files"
@@ -318,12 +318,14 @@ class StageRunner:
             yield run
 
     def _evaluate(self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None) -> None:
+        if not np.isfinite(prediction.trajectories).all():
+            raise NonFiniteResult(f"row {row}: the predictor produced non-finite positions; nothing was logged")
         metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval).items()}
         metrics.update(extra or {})
         metrics["data_skipped_files"] = float(len(self.data.skipped))
         bad = [k for k, v in metrics.items() if not np.isfinite(v)]
         if bad:
-            raise NonFiniteMetrics(f"row {row}: non-finite metrics {bad}; nothing was logged for them")
+            raise NonFiniteResult(f"row {row}: non-finite metrics {bad}; nothing was logged")
         run.log_metrics(metrics)
         self.results[row] = metrics
 

@@ -52,8 +52,9 @@ def train_command(workspace: Path, *overrides: str, multirun: bool = False) -> l
 
 
 def train_env(tracking_uri: str) -> dict[str, str]:
-    env = {**os.environ, "MLFLOW_TRACKING_URI": tracking_uri, "HYDRA_FULL_ERROR": "1", "PYTHONPATH": str(REPO)}
+    env = {**os.environ, "MLFLOW_TRACKING_URI": tracking_uri, "PYTHONPATH": str(REPO)}
     env.pop(PARENT_RUN_ENV, None)
+    env.pop("HYDRA_FULL_ERROR", None)  # user errors as users see them: one message, no traceback
     return env
 
 

@@ -4,12 +4,7 @@ stops the CLI before any work starts."""
 
 from __future__ import annotations
 
-import os
-import socket
-import subprocess
-import sys
 import time
-import urllib.request
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,7 +12,8 @@ from pathlib import Path
 import pytest
 from mlflow.tracking import MlflowClient
 
-from tests.cli import TINY, TINY_RL, child_runs, experiment_runs, kill_group, run_train
+from tests.cli import TINY, TINY_RL, child_runs, experiment_runs, run_train
+from tests.reliability.mlflow_server import MlflowServer, free_port
 
 ROWS, SEEDS = ("vanilla", "vanilla_kin"), (0,)
 SWEEP = [
@@ -34,41 +30,15 @@ RL_METRICS = {"val_minADE", "val_minFDE", "val_MR", "val_goal_reach_rate", "val_
 HISTORY = ("rl/value_loss", "rl/agent_steps_per_s")
 
 
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 @pytest.fixture
 def mlflow_server(tmp_path: Path) -> Iterator[str]:
-    """A real tracking server on a free local port, in its own process group, killed at the end."""
-    port = free_port()
-    command = [
-        sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port), "--workers", "1",
-        "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
-        "--artifacts-destination", str(tmp_path / "server_artifacts"),
-    ]  # fmt: skip
-    env = {**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
-    log = (tmp_path / "server.log").open("wb")
-    server = subprocess.Popen(
-        command, cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-    )
-    uri = f"http://127.0.0.1:{port}"
+    """A real tracking server on a free local port, killed at the end."""
+    server = MlflowServer(tmp_path)
+    server.start()
     try:
-        deadline = time.monotonic() + 90
-        while True:
-            try:
-                with urllib.request.urlopen(f"{uri}/health", timeout=2):
-                    break
-            except OSError:
-                if server.poll() is not None or time.monotonic() > deadline:
-                    log_text = (tmp_path / "server.log").read_text()
-                    raise RuntimeError(f"mlflow server did not come up: {log_text}") from None
-                time.sleep(0.5)
-        yield uri
+        yield server.uri
     finally:
-        kill_group(server)
+        server.stop()
 
 
 @pytest.fixture(params=["sqlite", "server"])
@@ -117,7 +87,8 @@ def test_unreachable_server_stops_the_cli_before_any_work(tmp_path: Path, multir
     started = time.monotonic()
     result = run_train(tmp_path, f"http://127.0.0.1:{free_port()}", "stage=baseline", *TINY, multirun=multirun)
     elapsed = time.monotonic() - started
-    assert result.returncode != 0
-    assert "TrackingUnavailable" in result.stderr and "unreachable" in result.stderr, result.stderr[-2000:]
+    assert result.returncode == 4, result.stderr[-2000:]
+    assert "unreachable" in result.stderr and "Traceback" not in result.stderr, result.stderr[-2000:]
+    assert result.stderr.count("hybrid.train: error:") == 1, result.stderr[-2000:]
     assert not (tmp_path / "data").exists() and not (tmp_path / "stages").exists()
     assert elapsed < 60, f"took {elapsed:.0f} s to notice"
