@@ -27,6 +27,7 @@ from hybrid.config import Config, register_configs, to_config
 from hybrid.data.scene import Scene
 from hybrid.data.sources import load_prediction_scenes
 from hybrid.dl.predictor import DLPredictor
+from hybrid.errors import UserError, exit_on_user_error
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
 from hybrid.eval.prediction import Prediction
 from hybrid.eval.submission import check_leaderboard, write_leaderboard_file
@@ -43,8 +44,11 @@ DL_ARTIFACT = "dl/best.ckpt"  # where StageRunner logs the trained stages
 RL_ARTIFACT = "rl/policy.zip"
 
 
-class MissingTrainedStage(FileNotFoundError):
+class MissingTrainedStage(UserError, FileNotFoundError):
     """A learned row has no trained stage to predict with; the message says which command trains it."""
+
+    exit_code = 7
+    hint = "train the stage with the hybrid.train command named above, or pass predict.run_id=<MLflow run id>"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,6 +181,7 @@ def run_predict(config: Config, row: str, config_yaml: str, task_overrides: list
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@exit_on_user_error("hybrid.predict")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
     row = check_predict_config(config)
@@ -188,12 +193,12 @@ def main(cfg: DictConfig) -> None:
         os.environ.get(PARENT_RUN_ENV),
         hydra_cfg.job.name,
     )
-    failed = True
     try:
         manifest = run_predict(config, row, OmegaConf.to_yaml(cfg), list(hydra_cfg.overrides.task), tracker)
-        failed = False
-    finally:
-        tracker.close(failed=failed)
+    except BaseException as error:
+        tracker.fail(error)
+        raise
+    tracker.close()
     print(
         f"wrote {manifest['output']}: {manifest['count']} {config.data.name} scenes predicted by row {manifest['row']} "
         f"(K={manifest['num_modes']}, {manifest['num_future']} steps); MLflow run {manifest['run_id']}"

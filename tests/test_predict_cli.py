@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -124,9 +125,12 @@ def test_cv_on_av2_writes_a_parquet_that_av2_reads_back(workspace: Path, shared_
 def test_dl_row_predicts_with_the_trained_stage_by_config_hash_or_by_run_id(workspace: Path, av1_root: Path):
     learned = ["row=dl", "data=av1", f"data.root={av1_root}", *TINY, "trainer.max_epochs=1"]
     by_hash = workspace / "files" / "dl_hash.h5"
-    with pytest.raises(MissingTrainedStage, match=r"python -m hybrid\.train row=dl data=av1") as missing:
-        predict_in_process(workspace, *learned, f"predict.output={by_hash}")
-    assert "predict.run_id" in str(missing.value) and not by_hash.exists()
+    missing = predict_cli(workspace, *learned, f"predict.output={by_hash}")
+    assert missing.returncode == MissingTrainedStage.exit_code, missing.stderr[-3000:]
+    assert missing.stderr.count("hybrid.predict: error:") == 1 and "Traceback" not in missing.stderr
+    named = shlex.join(["python", "-m", "hybrid.train", *_overrides(workspace, *learned)])  # predict.* left out
+    assert named in missing.stderr and "predict.run_id" in missing.stderr
+    assert not by_hash.exists()
 
     trained = run_train(workspace, _uri(workspace), *_overrides(workspace, *learned)[2:])
     assert trained.returncode == 0, trained.stderr[-4000:]

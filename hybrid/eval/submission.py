@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hybrid.data.cache import _atomic_write
+from hybrid.data.errors import DataError
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import Prediction
 from hybrid.validation import ConfigError
@@ -75,9 +76,10 @@ def _rows_of_agents(prediction: Prediction, scenes: list[Scene], wanted: str) ->
         missing = set(np.flatnonzero(getattr(scene.agents, wanted)).tolist()) - set(found)
         if missing:
             ids = [str(scene.agents.id[a]) for a in sorted(missing)]
-            raise ValueError(
-                f"scene {scene.scene_id} ({scene.metadata.get('file', '?')}): {wanted} track(s) {ids} have no "
-                "prediction (unobserved at the current step)"
+            raise DataError(
+                scene.metadata.get("file", scene.scene_id),
+                "unpredictable_track",
+                f"{wanted} track(s) {ids} have no state at the current step, so nothing predicts them",
             )
     return rows
 
@@ -94,9 +96,10 @@ def _av1_h5(prediction: Prediction, scenes: list[Scene]) -> tuple[bytes, dict]:
     ids = []
     for scene in scenes:
         if not scene.scene_id.isdigit():
-            raise ValueError(
-                f"AV1 sequence {scene.metadata.get('file', scene.scene_id)}: the file name must be its integer "
-                "sequence id (the h5 keys every row by it)"
+            raise DataError(
+                scene.metadata.get("file", scene.scene_id),
+                "bad_sequence_id",
+                f"the file name {scene.scene_id!r} must be the integer sequence id (the h5 keys every row by it)",
             )
         ids.append(int(scene.scene_id))
     focal = np.array([next(iter(found.values())) for found in _rows_of_agents(prediction, scenes, "focal")])
