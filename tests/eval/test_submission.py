@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hybrid.data.argoverse1 import load_av1_csv
+from hybrid.data.errors import DataError
 from hybrid.eval.baselines import ConstantVelocityPredictor
 from hybrid.eval.prediction import Prediction
 from hybrid.eval.submission import check_leaderboard, write_leaderboard_file
@@ -105,3 +106,15 @@ def test_a_prediction_with_the_wrong_k_writes_nothing(shared_data: Path, tmp_pat
             tmp_path / "av1.h5", "av1", ConstantVelocityPredictor(num_modes=5).predict(scenes), scenes
         )
     assert not list(tmp_path.glob("*.h5*"))
+
+
+def test_an_av1_file_not_named_by_its_sequence_id_is_a_data_error_naming_it(shared_data: Path, tmp_path: Path):
+    source = sorted((shared_data / "av1" / "forecasting_sample").glob("*.csv"))[0]
+    renamed = tmp_path / "sequence_a.csv"
+    renamed.write_bytes(source.read_bytes())
+    scenes = [load_av1_csv(renamed)]
+    with pytest.raises(DataError, match="integer sequence id") as caught:
+        write_leaderboard_file(
+            tmp_path / "av1.h5", "av1", ConstantVelocityPredictor(num_modes=6).predict(scenes), scenes
+        )
+    assert caught.value.path == renamed and not (tmp_path / "av1.h5").exists()
