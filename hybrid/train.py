@@ -16,7 +16,7 @@ from hybrid.config import Config, register_configs, to_config
 from hybrid.errors import exit_on_user_error
 from hybrid.stages import Results, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
-from hybrid.tracking.runs import Tracker, tracking_uri
+from hybrid.tracking.runs import Tracker, lost_server, tracking_uri
 
 log = logging.getLogger(__name__)
 register_configs()
@@ -74,6 +74,9 @@ def main(cfg: DictConfig) -> None:
         results = run_stage(config, OmegaConf.to_yaml(cfg), tracker)
     except BaseException as error:
         tracker.fail(error)
+        lost = lost_server(uri, error)
+        if lost is not None:
+            raise lost from error
         raise
     tracker.close()
     print_results(

@@ -145,6 +145,13 @@ def check_scenario_table(frame: pd.DataFrame, path: Path) -> None:
         if len(values) != 1:
             raise DataError(path, "inconsistent", f"column {column!r} holds {len(values)} values, one per scenario")
     num_timestamps = int(frame["num_timestamps"].iloc[0])
+    if num_timestamps != AV2_NUM_OBSERVED + AV2_NUM_FUTURE:
+        raise DataError(
+            path,
+            "wrong_horizon",
+            f"field 'num_timestamps' is {num_timestamps}, expected {AV2_NUM_OBSERVED + AV2_NUM_FUTURE} "
+            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future)",
+        )
     timestep = frame["timestep"].to_numpy()
     if timestep.min() < 0 or timestep.max() >= num_timestamps:
         raise DataError(
@@ -178,14 +185,6 @@ def _only_file(directory: Path, pattern: str) -> Path:
 
 def _agents(scenario, path: Path, num_observed: int, num_future: int) -> Agents:
     """Scatter the tracks' object states into dense [A, T] arrays, the focal track first."""
-    expected = AV2_NUM_OBSERVED + AV2_NUM_FUTURE
-    if len(scenario.timestamps_ns) != expected:
-        raise DataError(
-            path,
-            "wrong_horizon",
-            f"field 'num_timestamps' is {len(scenario.timestamps_ns)}, expected {expected} "
-            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future)",
-        )
     first_step = AV2_NUM_OBSERVED - num_observed
     num_steps = num_observed + num_future
     tracks = sorted(scenario.tracks, key=lambda track: track.track_id != scenario.focal_track_id)

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import mlflow
+import requests
 from mlflow.entities import Metric, Param, RunStatus, RunTag
 from mlflow.tracking import MlflowClient
 
@@ -62,6 +63,24 @@ def check_reachable(uri: str) -> None:
             pass
     except OSError as error:
         raise TrackingUnavailable(f"MLflow tracking server {uri} is unreachable: {error}") from error
+
+
+def lost_server(uri: str, error: BaseException) -> TrackingUnavailable | None:
+    """The error of a request that failed after MLflow's own retries (MLFLOW_HTTP_REQUEST_MAX_RETRIES,
+    7 by default, backing off 2 s doubling to 120 s: about 4 minutes), as the message the user needs."""
+    if not uri.startswith(("http://", "https://")):
+        return None
+    cause: BaseException | None = error
+    while cause is not None:
+        if isinstance(cause, requests.exceptions.RequestException) or (
+            isinstance(cause, mlflow.exceptions.MlflowException) and "Max retries exceeded" in str(cause)
+        ):
+            return TrackingUnavailable(
+                f"MLflow tracking server {uri} stopped answering during the run and did not come back "
+                f"within MLflow's retries ({type(cause).__name__})"
+            )
+        cause = cause.__cause__ or cause.__context__
+    return None
 
 
 @contextmanager
@@ -227,8 +246,9 @@ class Tracker:
             run.log_text(config_yaml, "config.yaml")
             run.log_text(pip_freeze(), "pip_freeze.txt")
             yield run
-        except BaseException:
-            self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FAILED))
+        except BaseException as error:
+            if lost_server(self.uri, error) is None:  # else the run stays RUNNING until a rerun marks it KILLED
+                self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FAILED))
             raise
         self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FINISHED))
 
@@ -252,7 +272,7 @@ class Tracker:
     def fail(self, error: BaseException) -> None:
         """Record why the job failed on the parent run and end it FAILED, the sweep's parent included:
         Hydra ends a sweep on the first failed job without calling the sweep callback's end hook."""
-        if isinstance(error, TrackingUnavailable):
+        if isinstance(error, TrackingUnavailable) or lost_server(self.uri, error) is not None:
             return  # the store is what failed; the next run marks the dead parent KILLED
         try:
             self.parent.set_tags({ERROR_TAG: f"{type(error).__name__}: {error}"[:5000]})

@@ -158,7 +158,7 @@ BAD_INPUTS = [
         _truncate("scenario_*.parquet"),
         f"scenario_{SCENARIO_ID}.parquet",
         "unreadable",
-        "cannot read",
+        "not a readable parquet file",
     ),
     ("truncated_map", _truncate("log_map_archive_*.json"), f"log_map_archive_{SCENARIO_ID}.json", "unreadable", "map"),
     ("nan_position", _nan_position, f"scenario_{SCENARIO_ID}.parquet", "nan_coordinates", "'position_x'"),
