@@ -19,13 +19,13 @@ from av2.datasets.motion_forecasting.scenario_serialization import load_argovers
 from av2.map.map_api import ArgoverseStaticMap
 
 from hybrid.data.errors import DataError
+from hybrid.data.geometry import NUM_LANE_POINTS, resample_polylines
 from hybrid.data.scene import NO_LANE, Agents, AgentType, DrivableArea, Lanes, Scene, TurnDirection
 from hybrid.validation import check_range
 
 AV2_NUM_OBSERVED = 50
 AV2_NUM_FUTURE = 60
 AV2_DT = 0.1
-NUM_LANE_POINTS = 20  # the same P as the synthetic generator, so models see one lane shape
 TURN_THRESHOLD = np.deg2rad(30.0)  # heading change along a lane beyond which it counts as a turn
 OBJECT_TYPES = {
     ObjectType.VEHICLE: AgentType.VEHICLE,
@@ -219,29 +219,6 @@ def map_drivable_area(static_map: ArgoverseStaticMap, path: Path) -> DrivableAre
         if not np.isfinite(polygon).all():
             raise DataError(path, "nan_coordinates", "field 'drivable_areas' has a non-finite vertex")
     return DrivableArea.from_polygons(polygons)
-
-
-def resample_polylines(polylines: list[np.ndarray], num_points: int) -> np.ndarray:
-    """[L, num_points, 2] float32: each polyline resampled at equal arc-length spacing, ends kept.
-
-    Polylines are padded with their last point (zero-length segments add no length), so the
-    interpolation runs once over all of them.
-    """
-    longest = max(len(line) for line in polylines)
-    padded = np.stack([np.concatenate([line, np.repeat(line[-1:], longest - len(line), 0)]) for line in polylines])
-    if longest == 1:
-        return np.repeat(padded, num_points, axis=1).astype(np.float32)
-    segment_length = np.linalg.norm(np.diff(padded, axis=1), axis=-1)
-    arc = np.concatenate([np.zeros((len(padded), 1)), np.cumsum(segment_length, axis=1)], axis=1)  # [L, N]
-    target = arc[:, -1:] * np.linspace(0.0, 1.0, num_points)[None, :]  # [L, P]
-    # the segment each target falls in: last arc point at or below it, never the final point
-    segment = np.clip((arc[:, None, :] <= target[:, :, None]).sum(-1) - 1, 0, longest - 2)
-    start = np.take_along_axis(arc, segment, axis=1)
-    length = np.take_along_axis(segment_length, segment, axis=1)
-    fraction = np.where(length > 0, (target - start) / np.where(length > 0, length, 1.0), 0.0)
-    rows = np.arange(len(padded))[:, None]
-    a, b = padded[rows, segment], padded[rows, segment + 1]
-    return (a + fraction[..., None] * (b - a)).astype(np.float32)
 
 
 def turn_directions(centerline: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hybrid.validation import check_choice, check_range
+from hybrid.validation import ConfigError, check_choice, check_range
 
 SYNTHETIC_FAMILIES = ("straight", "curved", "intersection", "t_junction", "merge")
 
@@ -40,6 +40,8 @@ class SyntheticConfig:
 class DataConfig:
     name: str = "synthetic"  # synthetic | av1 | av2
     root: str | None = None  # directory of the real dataset (av1, av2)
+    map_root: str | None = None  # av1: argoverse-api's map_files/ folder (None: map-free); av2 maps come per scenario
+    map_radius: float = 50.0  # m, av1 maps: lanes around current positions, drivable area around tracks
     cache_dir: str = ".cache/data"
     num_observed: int = 20
     num_future: int = 30
@@ -56,6 +58,12 @@ class DataConfig:
         check_choice("data.name", self.name, ("synthetic", "av1", "av2"))
         if self.name != "synthetic" and not self.root:
             raise ValueError(f"config key 'data.root' must point at the {self.name} dataset (data={self.name})")
+        if self.map_root is not None and self.name != "av1":
+            raise ConfigError(
+                f"config key 'data.map_root' applies to data=av1 only (data={self.name}: "
+                "synthetic scenes are generated with their maps, av2 scenarios carry theirs)"
+            )
+        check_range("data.map_radius", self.map_radius, 1.0, 500.0)
         check_range("data.num_observed", self.num_observed, 2, 200)
         check_range("data.num_future", self.num_future, 1, 200)
         check_range("data.dt", self.dt, 1e-3, 1.0)

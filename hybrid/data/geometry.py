@@ -1,4 +1,4 @@
-"""Vectorised map geometry shared by every consumer: drivable-area tests and polyline projection.
+"""Vectorised map geometry shared by every consumer: drivable-area tests, polyline projection and resampling.
 
 All functions take world-frame numpy arrays and broadcast over points, polygons and polylines,
 so that metrics (DAC), calibration, lane-following baselines and sub-scene extraction never
@@ -12,6 +12,7 @@ import numpy as np
 from hybrid.data.scene import DrivableArea, Lanes
 
 _POINT_CHUNK = 4096  # points per block, bounds the [chunk, edges] temporaries to a few MB
+NUM_LANE_POINTS = 20  # P of the real-data loaders' lanes, the same as the synthetic generator's: one lane shape
 
 
 def points_in_drivable_area(points: np.ndarray, area: DrivableArea) -> np.ndarray:
@@ -101,3 +102,26 @@ def distance_to_boundaries(points: np.ndarray, lanes: Lanes) -> np.ndarray:
     boundaries = np.concatenate([lanes.left_boundary, lanes.right_boundary], axis=0)
     distance, _, _ = project_to_polylines(points, boundaries)
     return distance.min(axis=1)
+
+
+def resample_polylines(polylines: list[np.ndarray], num_points: int) -> np.ndarray:
+    """[L, num_points, 2] float32: each polyline resampled at equal arc-length spacing, ends kept.
+
+    Polylines are padded with their last point (zero-length segments add no length), so the
+    interpolation runs once over all of them.
+    """
+    longest = max(len(line) for line in polylines)
+    padded = np.stack([np.concatenate([line, np.repeat(line[-1:], longest - len(line), 0)]) for line in polylines])
+    if longest == 1:
+        return np.repeat(padded, num_points, axis=1).astype(np.float32)
+    segment_length = np.linalg.norm(np.diff(padded, axis=1), axis=-1)
+    arc = np.concatenate([np.zeros((len(padded), 1)), np.cumsum(segment_length, axis=1)], axis=1)  # [L, N]
+    target = arc[:, -1:] * np.linspace(0.0, 1.0, num_points)[None, :]  # [L, P]
+    # the segment each target falls in: last arc point at or below it, never the final point
+    segment = np.clip((arc[:, None, :] <= target[:, :, None]).sum(-1) - 1, 0, longest - 2)
+    start = np.take_along_axis(arc, segment, axis=1)
+    length = np.take_along_axis(segment_length, segment, axis=1)
+    fraction = np.where(length > 0, (target - start) / np.where(length > 0, length, 1.0), 0.0)
+    rows = np.arange(len(padded))[:, None]
+    a, b = padded[rows, segment], padded[rows, segment + 1]
+    return (a + fraction[..., None] * (b - a)).astype(np.float32)

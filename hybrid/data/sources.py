@@ -23,6 +23,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from hybrid.data.argoverse1 import AV1_DT, load_av1_csv
+from hybrid.data.argoverse1_map import add_av1_map, map_fingerprint
 from hybrid.data.cache import config_hash, read_cache, read_manifest, write_cache
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError, SkipReport
@@ -37,8 +38,10 @@ SOURCE_DT = {"av1": AV1_DT, "av2": 0.1}  # both Argoverse releases are sampled a
 SOURCE_CODE = {
     "synthetic": ("scene.py", "synthetic"),
     "av1": ("scene.py", "argoverse1.py"),
-    "av2": ("scene.py", "argoverse2.py"),
+    "av2": ("scene.py", "argoverse2.py", "geometry.py"),
 }
+AV1_MAP_CODE = ("argoverse1_map.py", "geometry.py")  # hashed as well when data.map_root is set
+MAP_KEYS = ("map_root", "map_radius")  # hashed only when data.map_root is set, so map-free keys stay as they were
 NOT_HASHED = ("cache_dir", "num_workers")  # they change where and how fast, not what
 
 log = logging.getLogger(__name__)
@@ -62,6 +65,8 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
         fingerprint = [
             [split, str(path.relative_to(cfg.root)), _size(path)] for split in SPLITS for path in items[split]
         ]
+        if cfg.map_root:
+            fingerprint.append(["map_files", *_map_fingerprint(cfg)])
     key = data_hash(cfg, fingerprint)
     cache_dir = Path(cfg.cache_dir) / key
 
@@ -91,9 +96,16 @@ def data_hash(cfg: DataConfig, fingerprint: list) -> str:
     else:
         settings.pop("synthetic")
         settings["root"] = str(Path(cfg.root).resolve())
+    code_files = SOURCE_CODE[cfg.name]
+    if cfg.map_root:
+        settings["map_root"] = str(Path(cfg.map_root).resolve())
+        code_files += AV1_MAP_CODE
+    else:
+        for key in MAP_KEYS:
+            settings.pop(key)
     package = Path(__file__).parent
     code = hashlib.sha256()
-    for name in SOURCE_CODE[cfg.name]:
+    for name in code_files:
         for path in sorted((package / name).rglob("*.py")) if (package / name).is_dir() else [package / name]:
             code.update(path.name.encode() + path.read_bytes())
     return config_hash({"data": settings, "files": fingerprint, "code": code.hexdigest()})
@@ -162,6 +174,19 @@ def _size(path: Path) -> int:
     return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.iterdir() if p.is_file())
 
 
+def _map_fingerprint(cfg: DataConfig) -> list[list]:
+    """The map files as part of the cache key: a different map is a different dataset."""
+    if not Path(cfg.map_root).is_dir():
+        raise ConfigError(f"config key 'data.map_root' = {cfg.map_root!r} is not a directory")
+    fingerprint = map_fingerprint(cfg.map_root)
+    if not fingerprint:
+        raise ConfigError(
+            f"config key 'data.map_root' = {cfg.map_root!r} holds no Argoverse 1 map files "
+            "(argoverse-api's map_files/: pruned_argoverse_*_vector_map.xml and the *.npy rasters)"
+        )
+    return fingerprint
+
+
 def _check_dt(cfg: DataConfig) -> None:
     if not math.isclose(cfg.dt, SOURCE_DT[cfg.name]):
         raise ConfigError(f"config key 'data.dt' = {cfg.dt!r} must be {SOURCE_DT[cfg.name]} for {cfg.name} (10 Hz)")
@@ -185,7 +210,9 @@ def _generate(cfg: DataConfig, progress: bool) -> dict[str, list[Scene]]:
     }
 
 
-def _load_one(source: str, num_observed: int, num_future: int, path: Path) -> Scene | DataError:
+def _load_one(
+    source: str, num_observed: int, num_future: int, map_root: str | None, map_radius: float, path: Path
+) -> Scene | DataError:
     """Parse one item; a DataError is returned, not raised, so the caller decides to skip or stop."""
     if source == "av1":
         loader = load_av1_csv
@@ -193,7 +220,8 @@ def _load_one(source: str, num_observed: int, num_future: int, path: Path) -> Sc
         # imported on use: av2 is an optional extra that only this source needs
         from hybrid.data.argoverse2 import load_av2_scenario as loader
     try:
-        return loader(path, num_observed, num_future)
+        scene = loader(path, num_observed, num_future)
+        return add_av1_map(scene, map_root, map_radius) if map_root else scene
     except DataError as error:
         return error
 
@@ -201,7 +229,7 @@ def _load_one(source: str, num_observed: int, num_future: int, path: Path) -> Sc
 def _parse(cfg: DataConfig, items: dict[str, list[Path]], progress: bool) -> tuple[dict[str, list[Scene]], SkipReport]:
     """Parse every item, in `num_workers` processes when more than one; honour `skip_invalid`."""
     jobs = [(split, path) for split in SPLITS for path in items[split]]
-    load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future)
+    load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future, cfg.map_root, cfg.map_radius)
     splits: dict[str, list[Scene]] = {split: [] for split in SPLITS}
     skipped = SkipReport()
     parallel = cfg.num_workers > 1 and len(jobs) > 1
