@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from av2.map.map_api import ArgoverseStaticMap
 
-from hybrid.data.argoverse2 import load_av2_scenario, map_drivable_area, map_lanes, resample_polylines, turn_directions
+from hybrid.data.argoverse2 import load_av2_scenario, map_drivable_area, map_lanes, turn_directions
 from hybrid.data.errors import DataError
 from hybrid.data.scene import NO_LANE, TrafficLight, TurnDirection
 
@@ -81,16 +81,6 @@ def test_every_shared_map_converts(shared_data: Path):
         _check_lanes(map_lanes(static_map, path, 110, 20), len(static_map.vector_lane_segments), 110)
         area = map_drivable_area(static_map, path)
         assert len(area) == len(static_map.vector_drivable_areas) > 0 and np.isfinite(area.vertices).all()
-
-
-def test_resampling_spaces_points_evenly_and_keeps_the_ends():
-    corner = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 0.0], [4.0, 4.0]])  # an L with a repeated point
-    short = np.array([[1.0, 1.0], [1.0, 2.0]])
-    resampled = resample_polylines([corner, short], 9)
-    steps = np.linalg.norm(np.diff(resampled, axis=1), axis=-1)
-    np.testing.assert_allclose(steps[0], 1.0, atol=1e-6)
-    np.testing.assert_allclose(steps[1], 0.125, atol=1e-6)
-    np.testing.assert_allclose(resampled[:, [0, -1]], [[corner[0], corner[-1]], [short[0], short[-1]]])
 
 
 def test_turn_direction_from_heading_change():

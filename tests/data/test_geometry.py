@@ -1,7 +1,12 @@
 import numpy as np
 import pytest
 
-from hybrid.data.geometry import distance_to_boundaries, points_in_drivable_area, project_to_polylines
+from hybrid.data.geometry import (
+    distance_to_boundaries,
+    points_in_drivable_area,
+    project_to_polylines,
+    resample_polylines,
+)
 from hybrid.data.scene import DrivableArea, Lanes
 
 UNIT_SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
@@ -87,3 +92,13 @@ def test_distance_to_boundaries():
     points = np.array([[5.0, 0.0], [5.0, 1.0], [5.0, -4.0], [13.0, 1.5]])
     np.testing.assert_allclose(distance_to_boundaries(points, lanes), [1.5, 0.5, 2.5, 3.0])
     assert np.isinf(distance_to_boundaries(points, Lanes.empty(3))).all()
+
+
+def test_resampling_spaces_points_evenly_and_keeps_the_ends():
+    corner = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 0.0], [4.0, 4.0]])  # an L with a repeated point
+    short = np.array([[1.0, 1.0], [1.0, 2.0]])
+    resampled = resample_polylines([corner, short], 9)
+    steps = np.linalg.norm(np.diff(resampled, axis=1), axis=-1)
+    np.testing.assert_allclose(steps[0], 1.0, atol=1e-6)
+    np.testing.assert_allclose(steps[1], 0.125, atol=1e-6)
+    np.testing.assert_allclose(resampled[:, [0, -1]], [[corner[0], corner[-1]], [short[0], short[-1]]])

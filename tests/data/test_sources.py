@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybrid.data.argoverse2 import NUM_LANE_POINTS
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError
+from hybrid.data.geometry import NUM_LANE_POINTS
 from hybrid.data.scene import Agents, Lanes, Scene
 from hybrid.data.sources import assign_splits, load_splits
 from hybrid.validation import ConfigError
