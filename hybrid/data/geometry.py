@@ -12,6 +12,7 @@ import numpy as np
 from hybrid.data.scene import DrivableArea, Lanes
 
 _POINT_CHUNK = 4096  # points per block, bounds the [chunk, edges] temporaries to a few MB
+_BAND_POINTS = 256  # points per band of the drivable-area test: narrow bands meet few edges
 NUM_LANE_POINTS = 20  # P of the real-data loaders' lanes, the same as the synthetic generator's: one lane shape
 
 
@@ -21,29 +22,44 @@ def points_in_drivable_area(points: np.ndarray, area: DrivableArea) -> np.ndarra
     `points` is [..., 2]; the result has shape [...]. Padded vertices repeat the last real
     vertex, so together with the closing edge (last vertex → first) they form zero-length
     edges that never count as crossings.
+
+    Only an edge that straddles a point's y can cross its ray, so horizontal and zero-length edges
+    are dropped up front, and points are taken in bands of increasing y, each against the edges
+    whose y-extent meets the band: the crossings counted are exactly those of every edge, at a
+    fraction of the cost for areas of many small polygons (an Argoverse 1 raster's rectangles).
     """
     points = np.asarray(points, np.float64)
     if points.shape[-1] != 2:
         raise ValueError(f"points must have a trailing dimension of 2, got shape {points.shape}")
     flat = points.reshape(-1, 2)
+    inside = np.zeros(flat.shape[0], bool)
     if len(area) == 0 or flat.shape[0] == 0:
-        return np.zeros(points.shape[:-1], bool)
+        return inside.reshape(points.shape[:-1])
     start = area.vertices.astype(np.float64)  # [G, V, 2]
     end = np.roll(start, -1, axis=1)  # edge i runs from vertex i to vertex i + 1, the last one closes
-    x1, y1 = start[..., 0].reshape(-1), start[..., 1].reshape(-1)  # [G*V]
+    x1, y1 = start[..., 0].reshape(-1), start[..., 1].reshape(-1)  # [G*V], grouped by polygon
     x2, y2 = end[..., 0].reshape(-1), end[..., 1].reshape(-1)
-    num_polygons, num_vertices = start.shape[:2]
-    dy = y2 - y1
-    slope = np.divide(x2 - x1, dy, out=np.zeros_like(dy), where=dy != 0)
-    inside = np.empty(flat.shape[0], bool)
-    for lo in range(0, flat.shape[0], _POINT_CHUNK):
-        px = flat[lo : lo + _POINT_CHUNK, 0:1]
-        py = flat[lo : lo + _POINT_CHUNK, 1:2]
-        straddles = (y1 > py) != (y2 > py)  # [n, G*V]; false for horizontal and zero-length edges
-        crossing_x = x1 + (py - y1) * slope
-        crossings = straddles & (px < crossing_x)
-        parity = crossings.reshape(-1, num_polygons, num_vertices).sum(axis=2) % 2  # [n, G]
-        inside[lo : lo + _POINT_CHUNK] = parity.any(axis=1)
+    polygon = np.repeat(np.arange(start.shape[0]), start.shape[1])
+    sloped = y1 != y2
+    x1, y1, x2, y2, polygon = x1[sloped], y1[sloped], x2[sloped], y2[sloped], polygon[sloped]
+    slope = (x2 - x1) / (y2 - y1)
+    low, high = np.minimum(y1, y2), np.maximum(y1, y2)  # an edge straddles y when low <= y < high
+    order = np.argsort(flat[:, 1], kind="stable")  # NaN last: such a point straddles no edge
+    for lo in range(0, flat.shape[0], _BAND_POINTS):
+        index = order[lo : lo + _BAND_POINTS]
+        px, py = flat[index, 0:1], flat[index, 1:2]
+        band = py[~np.isnan(py)]
+        if band.size == 0:
+            break
+        edges = np.flatnonzero((low <= band[-1]) & (high > band[0]))
+        if edges.size == 0:
+            continue
+        straddles = (y1[edges] > py) != (y2[edges] > py)  # [n, E]
+        crossings = straddles & (px < x1[edges] + (py - y1[edges]) * slope[edges])
+        owner = polygon[edges]
+        first_edge = np.flatnonzero(np.concatenate([[True], owner[1:] != owner[:-1]]))
+        parity = np.add.reduceat(crossings.astype(np.int32), first_edge, axis=1) % 2  # [n, polygons met]
+        inside[index] = parity.any(axis=1)
     return inside.reshape(points.shape[:-1])
 
 

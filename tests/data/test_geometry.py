@@ -47,6 +47,38 @@ def test_points_in_drivable_area_keeps_leading_shape():
     assert inside.sum() == 3 * 4 * 5 - 1 and not inside[1, 2, 3]
 
 
+def _every_edge_parity(points: np.ndarray, area: DrivableArea) -> np.ndarray:
+    """The even-odd test over every edge of every polygon, without any pruning: the reference."""
+    start = area.vertices.astype(np.float64)
+    end = np.roll(start, -1, axis=1)
+    px, py = points[:, None, None, 0], points[:, None, None, 1]
+    x1, y1, x2, y2 = start[..., 0], start[..., 1], end[..., 0], end[..., 1]
+    dy = y2 - y1
+    slope = np.divide(x2 - x1, dy, out=np.zeros_like(dy), where=dy != 0)
+    crossings = ((y1 > py) != (y2 > py)) & (px < x1 + (py - y1) * slope)
+    return (crossings.sum(axis=2) % 2).any(axis=1)
+
+
+def test_banded_drivable_area_test_counts_the_crossings_of_every_edge():
+    rng = np.random.default_rng(0)
+    polygons = [UNIT_SQUARE * 7 + rng.uniform(-20, 20, 2), CONCAVE_U * 3 + rng.uniform(-20, 20, 2)]
+    for _ in range(60):  # star-shaped polygons of 3 to 12 vertices: convex and concave, some overlapping
+        angles = np.sort(rng.uniform(0, 2 * np.pi, rng.integers(3, 13)))
+        radii = rng.uniform(0.5, 6.0, angles.size)
+        polygons.append(rng.uniform(-25, 25, 2) + radii[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1))
+    area = DrivableArea.from_polygons(polygons)
+    vertices = np.concatenate(polygons)
+    points = np.concatenate(
+        [
+            rng.uniform(-32, 32, (5000, 2)),
+            vertices,  # on the vertices: rays through them, the ties of the half-open straddle test
+            np.stack([rng.uniform(-32, 32, vertices.shape[0]), vertices[:, 1]], axis=1),
+            [[np.nan, 0.0], [0.0, np.nan], [np.inf, 1.0], [-np.inf, 1.0]],
+        ]
+    )
+    np.testing.assert_array_equal(points_in_drivable_area(points, area), _every_edge_parity(points, area))
+
+
 def test_project_to_polylines_hand_computed():
     polylines = np.array(
         [
