@@ -294,10 +294,16 @@ def local_lanes(city_map: CityMap, scene: Scene, radius: float) -> tuple[Lanes, 
     """The `Lanes` near the agents observed at the current step, and their indices into the city map."""
     current = scene.current_step
     positions = scene.agents.position[scene.agents.valid[:, current], current].astype(np.float64)  # [A, 2]
-    low = city_map.bounds[:, None, :2] - HALF_LANE_WIDTH  # [N, 1, 2]
-    high = city_map.bounds[:, None, 2:] + HALF_LANE_WIDTH
-    overlaps = ((low <= positions + radius) & (high >= positions - radius)).all(axis=-1)  # [N, A]
-    chosen = np.flatnonzero(overlaps.any(axis=1))
+    low, high = city_map.bounds[:, :2] - HALF_LANE_WIDTH, city_map.bounds[:, 2:] + HALF_LANE_WIDTH  # [N, 2]
+    # the lanes meeting the box around all the squares first, then those meeting one of the squares
+    near = np.flatnonzero(
+        (
+            (low <= positions.max(axis=0, initial=-np.inf) + radius)
+            & (high >= positions.min(axis=0, initial=np.inf) - radius)
+        ).all(axis=1)
+    )
+    overlaps = ((low[near, None] <= positions + radius) & (high[near, None] >= positions - radius)).all(axis=-1)
+    chosen = near[overlaps.any(axis=1)]
     chosen = chosen[np.argsort(city_map.lane_ids[chosen], kind="stable")]
     if chosen.size == 0:
         return Lanes.empty(scene.num_steps, NUM_LANE_POINTS), chosen

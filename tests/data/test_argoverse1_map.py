@@ -266,3 +266,12 @@ def test_baseline_stage_on_the_sample_with_maps_logs_dac_and_lane_following_wins
     assert all(0.0 < row["val_DAC"] <= 1.0 for row in metrics.values())
     assert metrics["lane_follow"]["val_minFDE"] < metrics["cv"]["val_minFDE"]
     assert metrics["lane_follow"]["val_minADE"] < metrics["cv"]["val_minADE"]
+
+
+def test_map_benchmark_quick_mode_reports_every_figure():
+    from benchmarks.bench_av1_map import run
+
+    results = run(quick=True)
+    assert results["rectangles_per_sequence"] > 0 and results["lanes_per_sequence"] > 0
+    for figures in results["drivable_area_test"].values():
+        assert figures["identical"] and figures["banded_ms_per_1000_points"] > 0 and figures["edges_per_scene"] > 0
