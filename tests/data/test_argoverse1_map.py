@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
 
+from benchmarks import bench_av1_map
 from hybrid.data.argoverse1 import load_av1_csv
 from hybrid.data.argoverse1_map import HALF_LANE_WIDTH, add_av1_map, city_map_for
 from hybrid.data.config import DataConfig
@@ -269,9 +270,7 @@ def test_baseline_stage_on_the_sample_with_maps_logs_dac_and_lane_following_wins
 
 
 def test_map_benchmark_quick_mode_reports_every_figure():
-    from benchmarks.bench_av1_map import run
-
-    results = run(quick=True)
+    results = bench_av1_map.run(quick=True)
     assert results["rectangles_per_sequence"] > 0 and results["lanes_per_sequence"] > 0
     for figures in results["drivable_area_test"].values():
         assert figures["identical"] and figures["banded_ms_per_1000_points"] > 0 and figures["edges_per_scene"] > 0
