@@ -33,7 +33,7 @@ class SyntheticConfig:
             check_choice("data.synthetic.families", name, SYNTHETIC_FAMILIES)
             check_range(f"data.synthetic.families.{name}", weight, 0.0)
         if not any(w > 0 for w in self.families.values()):
-            raise ValueError("config key 'data.synthetic.families' needs at least one family with weight > 0")
+            raise ConfigError("config key 'data.synthetic.families' needs at least one family with weight > 0")
 
 
 @dataclass
@@ -57,7 +57,7 @@ class DataConfig:
     def __post_init__(self) -> None:
         check_choice("data.name", self.name, ("synthetic", "av1", "av2"))
         if self.name != "synthetic" and not self.root:
-            raise ValueError(f"config key 'data.root' must point at the {self.name} dataset (data={self.name})")
+            raise ConfigError(f"config key 'data.root' must point at the {self.name} dataset (data={self.name})")
         if self.map_root is not None and self.name != "av1":
             raise ConfigError(
                 f"config key 'data.map_root' applies to data=av1 only (data={self.name}: "
