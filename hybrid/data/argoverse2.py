@@ -23,13 +23,13 @@ from av2.datasets.motion_forecasting.scenario_serialization import load_argovers
 from av2.map.map_api import ArgoverseStaticMap
 
 from hybrid.data.errors import DataError
+from hybrid.data.geometry import NUM_LANE_POINTS, resample_polylines
 from hybrid.data.scene import NO_LANE, Agents, AgentType, DrivableArea, Lanes, Scene, TurnDirection
 from hybrid.validation import check_range
 
 AV2_NUM_OBSERVED = 50
 AV2_NUM_FUTURE = 60
 AV2_DT = 0.1
-NUM_LANE_POINTS = 20  # the same P as the synthetic generator, so models see one lane shape
 TURN_THRESHOLD = np.deg2rad(30.0)  # heading change along a lane beyond which it counts as a turn
 # the columns av2's loader reads, those that hold one value per scenario, and the dtypes it needs
 SCENARIO_COLUMNS = (
@@ -91,14 +91,14 @@ def load_av2_scenario(
     scenario_path = _only_file(scenario_dir, "scenario_*.parquet")
     map_path = _only_file(scenario_dir, "log_map_archive_*.json")
 
-    check_scenario_table(read_scenario_table(scenario_path), scenario_path)
+    check_scenario_table(read_scenario_table(scenario_path), scenario_path, require_future)
     try:
         scenario = load_argoverse_scenario_parquet(scenario_path)
     except Exception as error:  # anything the checks above did not foresee still names the file
         raise DataError(
             scenario_path, "unreadable", f"cannot read scenario ({type(error).__name__}: {error})"
         ) from None
-    agents = _agents(scenario, scenario_path, num_observed, num_future, require_future)
+    agents = _agents(scenario, scenario_path, num_observed, num_future)
     try:
         static_map = ArgoverseStaticMap.from_json(map_path)
     except Exception as error:  # json/key/type errors from a truncated or foreign map
@@ -124,7 +124,7 @@ def read_scenario_table(path: Path) -> pd.DataFrame:
         raise DataError(path, "unreadable", f"not a readable parquet file ({type(error).__name__}: {error})") from None
 
 
-def check_scenario_table(frame: pd.DataFrame, path: Path) -> None:
+def check_scenario_table(frame: pd.DataFrame, path: Path, require_future: bool) -> None:
     """What av2's `load_argoverse_scenario_parquet` assumes without checking, checked in words.
 
     It reads the scenario's fields from the row labelled 0, groups states by `track_id` taking each
@@ -149,6 +149,16 @@ def check_scenario_table(frame: pd.DataFrame, path: Path) -> None:
         if len(values) != 1:
             raise DataError(path, "inconsistent", f"column {column!r} holds {len(values)} values, one per scenario")
     num_timestamps = int(frame["num_timestamps"].iloc[0])
+    expected = AV2_NUM_OBSERVED + AV2_NUM_FUTURE
+    observed_only = not require_future and num_timestamps == AV2_NUM_OBSERVED
+    if num_timestamps != expected and not observed_only:
+        unscored = "" if require_future else f" or {AV2_NUM_OBSERVED} (observed only)"
+        raise DataError(
+            path,
+            "wrong_horizon",
+            f"field 'num_timestamps' is {num_timestamps}, expected {expected}{unscored} "
+            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future; only the test split may lack the future)",
+        )
     timestep = frame["timestep"].to_numpy()
     if timestep.min() < 0 or timestep.max() >= num_timestamps:
         raise DataError(
@@ -180,18 +190,8 @@ def _only_file(directory: Path, pattern: str) -> Path:
     return matches[0]
 
 
-def _agents(scenario, path: Path, num_observed: int, num_future: int, require_future: bool) -> Agents:
+def _agents(scenario, path: Path, num_observed: int, num_future: int) -> Agents:
     """Scatter the tracks' object states into dense [A, T] arrays, the focal track first."""
-    expected = AV2_NUM_OBSERVED + AV2_NUM_FUTURE
-    observed_only = not require_future and len(scenario.timestamps_ns) == AV2_NUM_OBSERVED
-    if len(scenario.timestamps_ns) != expected and not observed_only:
-        unscored = "" if require_future else f" or {AV2_NUM_OBSERVED} (observed only)"
-        raise DataError(
-            path,
-            "wrong_horizon",
-            f"field 'num_timestamps' is {len(scenario.timestamps_ns)}, expected {expected}{unscored} "
-            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future; only the test split may lack the future)",
-        )
     first_step = AV2_NUM_OBSERVED - num_observed
     num_steps = num_observed + num_future
     tracks = sorted(scenario.tracks, key=lambda track: track.track_id != scenario.focal_track_id)
@@ -313,29 +313,6 @@ def map_drivable_area(static_map: ArgoverseStaticMap, path: Path) -> DrivableAre
         if not np.isfinite(polygon).all():
             raise DataError(path, "nan_coordinates", "field 'drivable_areas' has a non-finite vertex")
     return DrivableArea.from_polygons(polygons)
-
-
-def resample_polylines(polylines: list[np.ndarray], num_points: int) -> np.ndarray:
-    """[L, num_points, 2] float32: each polyline resampled at equal arc-length spacing, ends kept.
-
-    Polylines are padded with their last point (zero-length segments add no length), so the
-    interpolation runs once over all of them.
-    """
-    longest = max(len(line) for line in polylines)
-    padded = np.stack([np.concatenate([line, np.repeat(line[-1:], longest - len(line), 0)]) for line in polylines])
-    if longest == 1:
-        return np.repeat(padded, num_points, axis=1).astype(np.float32)
-    segment_length = np.linalg.norm(np.diff(padded, axis=1), axis=-1)
-    arc = np.concatenate([np.zeros((len(padded), 1)), np.cumsum(segment_length, axis=1)], axis=1)  # [L, N]
-    target = arc[:, -1:] * np.linspace(0.0, 1.0, num_points)[None, :]  # [L, P]
-    # the segment each target falls in: last arc point at or below it, never the final point
-    segment = np.clip((arc[:, None, :] <= target[:, :, None]).sum(-1) - 1, 0, longest - 2)
-    start = np.take_along_axis(arc, segment, axis=1)
-    length = np.take_along_axis(segment_length, segment, axis=1)
-    fraction = np.where(length > 0, (target - start) / np.where(length > 0, length, 1.0), 0.0)
-    rows = np.arange(len(padded))[:, None]
-    a, b = padded[rows, segment], padded[rows, segment + 1]
-    return (a + fraction[..., None] * (b - a)).astype(np.float32)
 
 
 def turn_directions(centerline: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from av2.map.map_api import ArgoverseStaticMap
 
-from hybrid.data.argoverse2 import load_av2_scenario, map_drivable_area, map_lanes, resample_polylines, turn_directions
+from hybrid.data.argoverse2 import load_av2_scenario, map_drivable_area, map_lanes, turn_directions
 from hybrid.data.errors import DataError
 from hybrid.data.scene import NO_LANE, TrafficLight, TurnDirection
 
@@ -83,16 +83,6 @@ def test_every_shared_map_converts(shared_data: Path):
         assert len(area) == len(static_map.vector_drivable_areas) > 0 and np.isfinite(area.vertices).all()
 
 
-def test_resampling_spaces_points_evenly_and_keeps_the_ends():
-    corner = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 0.0], [4.0, 4.0]])  # an L with a repeated point
-    short = np.array([[1.0, 1.0], [1.0, 2.0]])
-    resampled = resample_polylines([corner, short], 9)
-    steps = np.linalg.norm(np.diff(resampled, axis=1), axis=-1)
-    np.testing.assert_allclose(steps[0], 1.0, atol=1e-6)
-    np.testing.assert_allclose(steps[1], 0.125, atol=1e-6)
-    np.testing.assert_allclose(resampled[:, [0, -1]], [[corner[0], corner[-1]], [short[0], short[-1]]])
-
-
 def test_turn_direction_from_heading_change():
     angle = np.linspace(0, np.pi / 2, 20)
     left = np.stack([np.sin(angle), 1 - np.cos(angle)], -1)  # a quarter circle turning counter-clockwise
@@ -158,7 +148,7 @@ BAD_INPUTS = [
         _truncate("scenario_*.parquet"),
         f"scenario_{SCENARIO_ID}.parquet",
         "unreadable",
-        "cannot read",
+        "not a readable parquet file",
     ),
     ("truncated_map", _truncate("log_map_archive_*.json"), f"log_map_archive_{SCENARIO_ID}.json", "unreadable", "map"),
     ("nan_position", _nan_position, f"scenario_{SCENARIO_ID}.parquet", "nan_coordinates", "'position_x'"),
