@@ -7,8 +7,6 @@ where the hash covers exactly the config the output depends on; a matching outpu
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import logging
 import shutil
 import time
@@ -28,7 +26,8 @@ from hybrid.eval.evaluate import evaluate
 from hybrid.eval.figures import draw_dl_vs_hybrid
 from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
-from hybrid.filelock import file_lock
+from hybrid.files import file_lock
+from hybrid.hashing import code_hash, config_hash
 from hybrid.rl.rollout import RLPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, git_state
@@ -46,32 +45,20 @@ class NonFiniteResult(UserError):
     hint = "a trained stage diverged or the data holds extreme values: lower trainer.lr or check the input files"
 
 
-def config_hash(*sections: object) -> str:
-    """A stable short hash of config sections (dataclasses or plain values)."""
-    payload = [dataclasses.asdict(s) if dataclasses.is_dataclass(s) else s for s in sections]
-    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
-def source_hash(*packages: str) -> str:
-    """Hash of the source files a stage output is built by, so editing the code invalidates the output."""
-    root = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for package in packages:
-        target = root / package
-        for path in sorted(target.rglob("*.py")) if target.is_dir() else [target]:
-            digest.update(path.relative_to(root).as_posix().encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
+# what each stage's outputs are built by: their import closures key the outputs (hybrid/hashing.py)
+DL_STAGE_MODULES = ("hybrid.dl.train", "hybrid.dl.predictor")
+RL_STAGE_MODULES = ("hybrid.rl.ppo", "hybrid.rl.rollout")
+KEY_LENGTH = 16  # hex digits of a stage output's folder name and of a row's config hash
 
 
 def dl_output_dir(cfg: Config) -> Path:
-    code = source_hash("dl", "data/features.py", "data/dataset.py")
-    return Path(cfg.work_dir) / "dl" / config_hash(cfg.data, cfg.model, cfg.trainer, cfg.seed, code)
+    key = config_hash(cfg.data, cfg.model, cfg.trainer, cfg.seed, code_hash(*DL_STAGE_MODULES))
+    return Path(cfg.work_dir) / "dl" / key[:KEY_LENGTH]
 
 
 def rl_output_dir(cfg: Config) -> Path:
-    code = source_hash("rl")
-    return Path(cfg.work_dir) / "rl" / config_hash(cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.seed, code)
+    key = config_hash(cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.seed, code_hash(*RL_STAGE_MODULES))
+    return Path(cfg.work_dir) / "rl" / key[:KEY_LENGTH]
 
 
 class StageRunner:
@@ -94,7 +81,7 @@ class StageRunner:
         self.results: Results = {}
         config = dataclasses.asdict(cfg)
         config.pop("tracking")
-        self.config_hash = config_hash(config, git_state()["git_commit"])
+        self.config_hash = config_hash(config, git_state()["git_commit"])[:KEY_LENGTH]
 
     # ---- rows -------------------------------------------------------------------------------
     def run(self) -> Results:

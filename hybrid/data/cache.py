@@ -12,17 +12,16 @@ import dataclasses
 import hashlib
 import json
 import logging
-import os
 import pickle
-import tempfile
 from collections.abc import Mapping
 from datetime import datetime, timezone
 from pathlib import Path
 
 from hybrid import __version__
 from hybrid.data.scene import Scene
+from hybrid.files import atomic_write
 
-CACHE_FORMAT_VERSION = 1  # bump when the Scene model or the shard layout changes
+CACHE_FORMAT_VERSION = 1  # bump when the shard layout changes (the Scene model is in the code hash)
 SHARD_SIZE = 1000
 MANIFEST_NAME = "manifest.json"
 
@@ -58,23 +57,6 @@ class Manifest:
         return Manifest(**data)
 
 
-def config_hash(config: object) -> str:
-    """Stable sha256 of a config (dataclass or mapping) and the cache format version."""
-    if dataclasses.is_dataclass(config) and not isinstance(config, type):
-        config = dataclasses.asdict(config)
-    if not isinstance(config, Mapping):
-        raise TypeError(f"config_hash needs a dataclass or a mapping, got {type(config).__name__}")
-    payload = {"cache_format_version": CACHE_FORMAT_VERSION, "config": dict(config)}
-    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=_json_default)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _json_default(value: object) -> object:
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"config value {value!r} of type {type(value).__name__} has no stable JSON form")
-
-
 def write_cache(
     directory: str | Path,
     splits: Mapping[str, list[Scene]],
@@ -93,7 +75,7 @@ def write_cache(
             chunk = scenes[start : start + shard_size]
             data = pickle.dumps(chunk, protocol=5)
             name = f"{split}-{index:05d}.pkl"
-            _atomic_write(directory / name, data)
+            atomic_write(directory / name, data)
             shards.append(Shard(name, split, len(chunk), len(data), hashlib.sha256(data).hexdigest()))
     manifest = Manifest(
         config_hash=config_hash,
@@ -103,7 +85,7 @@ def write_cache(
         created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
         code_version=__version__,
     )
-    _atomic_write(directory / MANIFEST_NAME, manifest.to_json().encode())
+    atomic_write(directory / MANIFEST_NAME, manifest.to_json().encode())
     current = {shard.name for shard in shards}
     for stale in directory.glob("*.pkl"):
         if stale.name not in current:
@@ -184,18 +166,3 @@ def _shard_problem(data: bytes | None, shard: Shard) -> str:
     if hashlib.sha256(data).hexdigest() != shard.sha256:
         return "does not match its sha256"
     return ""
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write to a temp file beside `path`, then move it into place, so readers never see half a file."""
-    descriptor, temp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(descriptor, "wb") as file:
-            file.write(data)
-            file.flush()
-            os.fsync(file.fileno())
-        os.chmod(temp_name, 0o644)  # mkstemp makes files private; the cache is meant to be shared
-        os.replace(temp_name, path)
-    except BaseException:
-        Path(temp_name).unlink(missing_ok=True)
-        raise

@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import hashlib
 import logging
 import math
 from concurrent.futures import ProcessPoolExecutor
@@ -24,24 +23,21 @@ from tqdm.auto import tqdm
 
 from hybrid.data.argoverse1 import AV1_DT, load_av1_csv
 from hybrid.data.argoverse1_map import add_av1_map, map_fingerprint
-from hybrid.data.cache import config_hash, read_cache, read_manifest, write_cache
+from hybrid.data.cache import CACHE_FORMAT_VERSION, read_cache, read_manifest, write_cache
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError, SkipReport
 from hybrid.data.scene import Scene
-from hybrid.filelock import file_lock
+from hybrid.files import file_lock
+from hybrid.hashing import FileDigests, code_hash, config_hash
 from hybrid.validation import ConfigError
 
 SPLITS = ("train", "val", "test")
 # folder names of the splits in the released datasets (AV1: train, val, test_obs; AV2: train, val, test)
 SPLIT_FOLDERS = {"train": ("train",), "val": ("val", "validation"), "test": ("test", "test_obs")}
 SOURCE_DT = {"av1": AV1_DT, "av2": 0.1}  # both Argoverse releases are sampled at 10 Hz
-# code whose changes must invalidate cached scenes, per source
-SOURCE_CODE = {
-    "synthetic": ("scene.py", "synthetic"),
-    "av1": ("scene.py", "argoverse1.py"),
-    "av2": ("scene.py", "argoverse2.py", "geometry.py"),
-}
-AV1_MAP_CODE = ("argoverse1_map.py", "geometry.py")  # hashed as well when data.map_root is set
+# the module whose import closure (every loader, the generator, Scene, the cache) keys the cached scenes
+LOADER_MODULE = "hybrid.data.sources"
+DIGEST_MEMO = "file_digests.json"  # in data.cache_dir: content digests of input files by (path, size, mtime)
 MAP_KEYS = ("map_root", "map_radius")  # hashed only when data.map_root is set, so map-free keys stay as they were
 NOT_HASHED = ("cache_dir", "num_workers")  # they change where and how fast, not what
 
@@ -63,9 +59,11 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
     else:
         _check_dt(cfg)
         items = assign_splits(cfg)
+        digests = FileDigests(Path(cfg.cache_dir) / DIGEST_MEMO)
         fingerprint = [
-            [split, str(path.relative_to(cfg.root)), _size(path)] for split in SPLITS for path in items[split]
+            [split, str(path.relative_to(cfg.root)), digests.digest(path)] for split in SPLITS for path in items[split]
         ]
+        digests.save()
         if cfg.map_root:
             fingerprint.append(["map_files", *_map_fingerprint(cfg)])
     key = data_hash(cfg, fingerprint)
@@ -103,19 +101,13 @@ def data_hash(cfg: DataConfig, fingerprint: list) -> str:
     else:
         settings.pop("synthetic")
         settings["root"] = str(Path(cfg.root).resolve())
-    code_files = SOURCE_CODE[cfg.name]
     if cfg.map_root:
         settings["map_root"] = str(Path(cfg.map_root).resolve())
-        code_files += AV1_MAP_CODE
     else:
         for key in MAP_KEYS:
             settings.pop(key)
-    package = Path(__file__).parent
-    code = hashlib.sha256()
-    for name in code_files:
-        for path in sorted((package / name).rglob("*.py")) if (package / name).is_dir() else [package / name]:
-            code.update(path.name.encode() + path.read_bytes())
-    return config_hash({"data": settings, "files": fingerprint, "code": code.hexdigest()})
+    payload = {"data": settings, "files": fingerprint, "code": code_hash(LOADER_MODULE)}
+    return config_hash(CACHE_FORMAT_VERSION, payload)
 
 
 def split_seed(seed: int, split: str) -> int:
@@ -175,10 +167,6 @@ def list_items(directory: Path, source: str) -> list[Path]:
     if source == "av1":
         return sorted(directory.rglob("*.csv"))
     return sorted({path.parent for path in directory.rglob("scenario_*.parquet")})
-
-
-def _size(path: Path) -> int:
-    return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.iterdir() if p.is_file())
 
 
 def _map_fingerprint(cfg: DataConfig) -> list[list]:

@@ -25,7 +25,7 @@ from mlflow.entities import Metric, Param, RunStatus, RunTag
 from mlflow.tracking import MlflowClient
 
 from hybrid.errors import UserError
-from hybrid.filelock import file_lock
+from hybrid.files import file_lock
 
 DEFAULT_URI = "sqlite:///mlflow.db"
 ERROR_TAG = "error"  # on a parent run: why its job (or one job of its sweep) failed

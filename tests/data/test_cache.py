@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybrid.data.cache import MANIFEST_NAME, config_hash, read_cache, read_manifest, write_cache
-from hybrid.data.config import DataConfig
+from hybrid.data.cache import MANIFEST_NAME, read_cache, read_manifest, write_cache
 from hybrid.data.scene import Agents, Lanes, Scene
 
 
@@ -105,13 +104,3 @@ def test_failed_write_leaves_no_temp_files_and_no_manifest(tmp_path: Path):
         write_cache(tmp_path, {"train": [unpicklable]}, "def")
     assert not _leftover_temp_files(tmp_path)
     assert read_cache(tmp_path, "abc") is None and read_cache(tmp_path, "def") is None
-
-
-def test_config_hash_is_stable_and_sensitive():
-    config = DataConfig()
-    assert config_hash(config) == config_hash(DataConfig()) == config_hash(dataclasses.asdict(config))
-    assert config_hash({"a": 1, "b": {"c": 2}}) == config_hash({"b": {"c": 2}, "a": 1})
-    assert config_hash(config) != config_hash(DataConfig(seed=1))
-    assert config_hash(config) != config_hash(DataConfig(num_future=29))
-    with pytest.raises(TypeError, match="stable JSON"):
-        config_hash({"a": object()})

@@ -65,7 +65,7 @@ def test_an_outage_shorter_than_the_retries_is_ridden_out(tmp_path: Path, server
     runs = experiment_runs(server.uri, "hybrid")
     assert sorted(run.info.status for run in runs) == ["FINISHED", "FINISHED"]  # the row and its parent
     (row,) = [run for run in runs if "row" in run.data.tags]
-    assert {"val_minFDE", "dl_train_seconds", "dl/train_loss"} <= set(row.data.metrics)
+    assert {"val_minFDE", "dl_train_seconds", "dl/val_minFDE"} <= set(row.data.metrics)
     rerun_reuses_the_finished_row(tmp_path, server)
 
 
