@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid.data.cache import _atomic_write
 from hybrid.data.errors import DataError
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import Prediction
+from hybrid.files import atomic_write
 from hybrid.validation import ConfigError
 
 LEADERBOARD_MODES = 6
@@ -62,7 +62,7 @@ def write_leaderboard_file(path: str | Path, source: str, prediction: Prediction
     data, contents = writer(prediction, scenes)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(path, data)
+    atomic_write(path, data)
     return contents
 
 
