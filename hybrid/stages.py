@@ -7,8 +7,6 @@ where the hash covers exactly the config the output depends on; a matching outpu
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import logging
 import shutil
 import time
@@ -22,14 +20,18 @@ from hybrid.config import Config
 from hybrid.data.prepare import card_files, ensure_card
 from hybrid.data.scene import Scene
 from hybrid.data.sources import LoadedData, load_splits
+from hybrid.errors import UserError
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor, SplinePredictor
 from hybrid.eval.evaluate import evaluate
 from hybrid.eval.figures import draw_dl_vs_hybrid
 from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
+from hybrid.files import file_lock
+from hybrid.hashing import code_hash, config_hash
 from hybrid.rl.rollout import RLPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state
+from hybrid.validation import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -38,32 +40,27 @@ Results = dict[str, dict[str, float]]
 REFERENCE_ROWS = ("cv", "lane_follow", "spline")
 
 
-def config_hash(*sections: object) -> str:
-    """A stable short hash of config sections (dataclasses or plain values)."""
-    payload = [dataclasses.asdict(s) if dataclasses.is_dataclass(s) else s for s in sections]
-    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
+class NonFiniteResult(UserError):
+    """A predictor produced NaN or infinite positions or metrics: the row fails rather than log them."""
+
+    exit_code = 5
+    hint = "a trained stage diverged or the data holds extreme values: lower trainer.lr or check the input files"
 
 
-def source_hash(*packages: str) -> str:
-    """Hash of the source files a stage output is built by, so editing the code invalidates the output."""
-    root = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for package in packages:
-        target = root / package
-        for path in sorted(target.rglob("*.py")) if target.is_dir() else [target]:
-            digest.update(path.relative_to(root).as_posix().encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
+# what each stage's outputs are built by: their import closures key the outputs (hybrid/hashing.py)
+DL_STAGE_MODULES = ("hybrid.dl.train", "hybrid.dl.predictor")
+RL_STAGE_MODULES = ("hybrid.rl.ppo", "hybrid.rl.rollout")
+KEY_LENGTH = 16  # hex digits of a stage output's folder name and of a row's config hash
 
 
 def dl_output_dir(cfg: Config) -> Path:
-    code = source_hash("dl", "data/features.py", "data/dataset.py")
-    return Path(cfg.work_dir) / "dl" / config_hash(cfg.data, cfg.model, cfg.trainer, cfg.seed, code)
+    key = config_hash(cfg.data, cfg.model, cfg.trainer, cfg.seed, code_hash(*DL_STAGE_MODULES))
+    return Path(cfg.work_dir) / "dl" / key[:KEY_LENGTH]
 
 
 def rl_output_dir(cfg: Config) -> Path:
-    code = source_hash("rl")
-    return Path(cfg.work_dir) / "rl" / config_hash(cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.seed, code)
+    key = config_hash(cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.seed, code_hash(*RL_STAGE_MODULES))
+    return Path(cfg.work_dir) / "rl" / key[:KEY_LENGTH]
 
 
 class StageRunner:
@@ -78,13 +75,17 @@ class StageRunner:
         ensure_card(self.data)
         self.val: list[Scene] = self.data.splits["val"]
         if not self.val:
-            raise ValueError(f"the val split of data={cfg.data.name} is empty: nothing to evaluate")
+            where = f"data.root={cfg.data.root} holds no val scenes" if cfg.data.root else "it was asked for 0 scenes"
+            raise ConfigError(
+                f"config key 'data.num_val' = {cfg.data.num_val}: the val split of data={cfg.data.name} is empty "
+                f"({where}), so there is nothing to evaluate"
+            )
         self.results: Results = {}
         self._dl = None  # the DL predictor, once a row has trained or loaded it
         config = dataclasses.asdict(cfg)
         config.pop("tracking")
         self.commit = git_state()["git_commit"]
-        self.config_hash = config_hash(config, self.commit)
+        self.config_hash = config_hash(config, self.commit)[:KEY_LENGTH]
         self.reference_hash: str | None = None  # of the reference row being run, None for any other row
 
     # ---- rows -------------------------------------------------------------------------------
@@ -94,19 +95,25 @@ class StageRunner:
         for kind in self.cfg.stage.rows:
             name = self._row_name(kind)
             self.reference_hash = self._reference_hash(kind)
-            finished = None
-            if self.cfg.tracking.skip_finished:
-                finished = self.tracker.finished_row(name, "config_hash", self.config_hash)
-            if finished is None and self.reference_hash is not None:  # without skip_finished: this sweep's own
-                finished = self.tracker.finished_row(
-                    name, "reference_hash", self.reference_hash, this_parent_only=not self.cfg.tracking.skip_finished
-                )
-            if finished is not None:
-                log.info("row %s: a finished run with the same config exists; skipping", name)
-                self.results[name] = finished
-                continue
-            getattr(self, f"_row_{kind}")()
+            key = self.reference_hash or self.config_hash
+            # a command, or a job of this sweep, started beside this one for the same row waits here, then skips it
+            with file_lock(self.work_dir / "locks" / f"{name.replace('/', '_')}-{key}.lock"):
+                finished = self._finished_row(name)
+                if finished is not None:
+                    log.info("row %s: a finished run with the same config exists; skipping", name)
+                    self.results[name] = finished
+                    continue
+                getattr(self, f"_row_{kind}")()
         return self.results
+
+    def _finished_row(self, name: str) -> dict[str, float] | None:
+        """The metrics of this row's finished run: the same job config anywhere in the experiment (with
+        skip_finished), or, for a reference row, the same reference hash (in this sweep only, without it)."""
+        skip = self.cfg.tracking.skip_finished
+        finished = self.tracker.finished_row(name, "config_hash", self.config_hash) if skip else None
+        if finished is None and self.reference_hash is not None:
+            finished = self.tracker.finished_row(name, "reference_hash", self.reference_hash, this_parent_only=not skip)
+        return finished
 
     def _reference_hash(self, kind: str) -> str | None:
         """A reference row's hash covers only what it reads (data, seed, evaluation, its own settings) and
@@ -115,9 +122,9 @@ class StageRunner:
         cfg = self.cfg
         common = (kind, cfg.stage.name, cfg.data, cfg.eval, cfg.seed, self.commit)
         if kind in ("cv", "lane_follow"):
-            return config_hash(*common, cfg.model.num_modes)
+            return config_hash(*common, cfg.model.num_modes)[:KEY_LENGTH]
         if kind == "spline":
-            return config_hash(*common, cfg.rl.key_steps)
+            return config_hash(*common, cfg.rl.key_steps)[:KEY_LENGTH]
         return None
 
     def _row_name(self, kind: str) -> str:
@@ -193,7 +200,6 @@ class StageRunner:
     def _dl_predictor(self, run: Run):
         """The job's DL stage, trained (or found) once and shared by every row that reads it."""
         from hybrid.dl.predictor import DLPredictor
-        from hybrid.dl.train import fit
 
         cfg = self.cfg
         out_dir = dl_output_dir(cfg)
@@ -201,6 +207,16 @@ class StageRunner:
         if self._dl is not None:
             run.log_artifact(checkpoint, "dl")
             return self._dl
+        with file_lock(out_dir.with_name(f"{out_dir.name}.lock")):  # trained once, however many commands need it
+            self._ensure_dl_checkpoint(checkpoint, run)
+        run.log_artifact(checkpoint, "dl")
+        self._dl = DLPredictor.from_checkpoint(checkpoint)
+        return self._dl
+
+    def _ensure_dl_checkpoint(self, checkpoint: Path, run: Run) -> None:
+        from hybrid.dl.train import fit
+
+        cfg = self.cfg
         if checkpoint.exists():
             log.info("DL stage: reusing %s", checkpoint)
         else:
@@ -213,7 +229,7 @@ class StageRunner:
                 cfg.model,
                 cfg.trainer,
                 seed=cfg.seed,
-                out_dir=out_dir,
+                out_dir=checkpoint.parent,
                 logger=mlflow_logger(self.tracker, run),
                 num_workers=cfg.data.num_workers,
             )
@@ -221,9 +237,6 @@ class StageRunner:
             shutil.copyfile(best, tmp)
             tmp.replace(checkpoint)
             run.log_metrics({"dl_train_seconds": time.perf_counter() - started})
-        run.log_artifact(checkpoint, "dl")
-        self._dl = DLPredictor.from_checkpoint(checkpoint)
-        return self._dl
 
     def _key_positions(self, predictor, run: Run, split: str = "val") -> KeyPositions:
         """Raw and calibrated key positions of a split, as the artifact the RL and hybrid stages read."""
@@ -237,11 +250,17 @@ class StageRunner:
         return keys
 
     def _rl_predictor(self, run: Run) -> RLPredictor:
+        cfg = self.cfg
+        model = rl_output_dir(cfg) / "policy.zip"
+        with file_lock(model.parent.with_name(f"{model.parent.name}.lock")):
+            self._ensure_rl_policy(model, run)
+        run.log_artifact(model, "rl")
+        return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
+
+    def _ensure_rl_policy(self, model: Path, run: Run) -> None:
         from hybrid.rl.ppo import train_policy
 
         cfg = self.cfg
-        out_dir = rl_output_dir(cfg)
-        model = out_dir / "policy.zip"
         if model.exists():
             log.info("RL stage: reusing %s", model)
         else:
@@ -255,14 +274,12 @@ class StageRunner:
                 cfg.reward,
                 cfg.rl,
                 seed=cfg.seed,
-                out_dir=out_dir,
+                out_dir=model.parent,
                 log_metrics=run.log_metrics,
             )
             if trained != model:
                 trained.replace(model)
             run.log_metrics({"rl_train_seconds": time.perf_counter() - started})
-        run.log_artifact(model, "rl")
-        return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
 
     def _goal_reach(self, trajectories: np.ndarray, keys: KeyPositions) -> float:
         return goal_reach_rate(trajectories, keys.calibrated, keys.steps, self.cfg.eval.miss_threshold)
@@ -335,12 +352,14 @@ class StageRunner:
             yield run
 
     def _evaluate(self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None) -> None:
+        if not np.isfinite(prediction.trajectories).all():
+            raise NonFiniteResult(f"row {row}: the predictor produced non-finite positions; nothing was logged")
         metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval).items()}
         metrics.update(extra or {})
         metrics["data_skipped_files"] = float(len(self.data.skipped))
         bad = [k for k, v in metrics.items() if not np.isfinite(v)]
         if bad:
-            raise FloatingPointError(f"row {row}: non-finite metrics {bad}")
+            raise NonFiniteResult(f"row {row}: non-finite metrics {bad}; nothing was logged")
         run.log_metrics(metrics)
         self.results[row] = metrics
 

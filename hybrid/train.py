@@ -13,11 +13,13 @@ from rich.table import Table
 
 from hybrid.config import Config, register_configs, to_config
 from hybrid.console import quiet_console
+from hybrid.errors import exit_on_user_error
 from hybrid.stages import Results, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import (
     HEADLINE_METRICS,
     Tracker,
+    lost_server,
     recording_runs,
     run_name,
     tracking_uri,
@@ -72,6 +74,7 @@ def parent_tags(config: Config) -> dict[str, str]:
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@exit_on_user_error("hybrid.train")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
     quiet_console()
@@ -87,12 +90,15 @@ def main(cfg: DictConfig) -> None:
         run_name(f"{config.stage.name}-stage", config.seed),
         parent_tags(config),
     )
-    failed = True
     try:
         results = run_stage(config, OmegaConf.to_yaml(cfg), tracker)
-        failed = False
-    finally:
-        tracker.close(failed=failed)
+    except BaseException as error:
+        tracker.fail(error)
+        lost = lost_server(uri, error)
+        if lost is not None:
+            raise lost from error
+        raise
+    tracker.close()
     print_results(
         results,
         f"{config.stage.name} · {config.data.name} · profile={config.profile_name} · seed={config.seed}",

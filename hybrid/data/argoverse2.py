@@ -7,6 +7,9 @@ around the benchmark's split point, as for Argoverse 1: the current step stays t
 
 Lane segments become lanes resampled to `num_lane_points` points by arc length. AV2 has no
 traffic-light states, so every lane is `TrafficLight.NONE`.
+
+With `require_future=False` (the unscored test split) a scenario that holds the 50 observed
+timestamps only loads too, its future steps unobserved (`valid=False`).
 """
 
 from __future__ import annotations
@@ -14,19 +17,51 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from av2.datasets.motion_forecasting.data_schema import ObjectType, TrackCategory
 from av2.datasets.motion_forecasting.scenario_serialization import load_argoverse_scenario_parquet
 from av2.map.map_api import ArgoverseStaticMap
 
 from hybrid.data.errors import DataError
+from hybrid.data.geometry import NUM_LANE_POINTS, resample_polylines
 from hybrid.data.scene import NO_LANE, Agents, AgentType, DrivableArea, Lanes, Scene, TurnDirection
 from hybrid.validation import check_range
 
 AV2_NUM_OBSERVED = 50
 AV2_NUM_FUTURE = 60
 AV2_DT = 0.1
-NUM_LANE_POINTS = 20  # the same P as the synthetic generator, so models see one lane shape
 TURN_THRESHOLD = np.deg2rad(30.0)  # heading change along a lane beyond which it counts as a turn
+# the columns av2's loader reads, those that hold one value per scenario, and the dtypes it needs
+SCENARIO_COLUMNS = (
+    "observed",
+    "track_id",
+    "object_type",
+    "object_category",
+    "timestep",
+    "position_x",
+    "position_y",
+    "heading",
+    "velocity_x",
+    "velocity_y",
+    "scenario_id",
+    "start_timestamp",
+    "end_timestamp",
+    "num_timestamps",
+    "focal_track_id",
+    "city",
+)
+SCENARIO_CONSTANTS = ("scenario_id", "start_timestamp", "end_timestamp", "num_timestamps", "focal_track_id", "city")
+DTYPE_KINDS = {"boolean": "b", "integer": "iu", "numeric": "iuf"}  # numpy dtype kinds
+SCENARIO_DTYPES = {
+    "observed": "boolean",
+    "object_category": "integer",
+    "timestep": "integer",
+    "num_timestamps": "integer",
+    **dict.fromkeys(("start_timestamp", "end_timestamp"), "numeric"),
+    **dict.fromkeys(("position_x", "position_y", "heading", "velocity_x", "velocity_y"), "numeric"),
+}
+OBJECT_TYPE_VALUES = {member.value for member in ObjectType}
+TRACK_CATEGORY_VALUES = {member.value for member in TrackCategory}
 OBJECT_TYPES = {
     ObjectType.VEHICLE: AgentType.VEHICLE,
     ObjectType.PEDESTRIAN: AgentType.PEDESTRIAN,
@@ -47,6 +82,7 @@ def load_av2_scenario(
     num_observed: int = AV2_NUM_OBSERVED,
     num_future: int = AV2_NUM_FUTURE,
     num_lane_points: int = NUM_LANE_POINTS,
+    require_future: bool = True,
 ) -> Scene:
     """Parse one scenario directory; raise `DataError` naming the file and the field for bad input."""
     check_range("data.num_observed", num_observed, 1, AV2_NUM_OBSERVED)
@@ -55,9 +91,10 @@ def load_av2_scenario(
     scenario_path = _only_file(scenario_dir, "scenario_*.parquet")
     map_path = _only_file(scenario_dir, "log_map_archive_*.json")
 
+    check_scenario_table(read_scenario_table(scenario_path), scenario_path, require_future)
     try:
         scenario = load_argoverse_scenario_parquet(scenario_path)
-    except Exception as error:  # pyarrow/pandas/av2 raise many types for a truncated or foreign file
+    except Exception as error:  # anything the checks above did not foresee still names the file
         raise DataError(
             scenario_path, "unreadable", f"cannot read scenario ({type(error).__name__}: {error})"
         ) from None
@@ -80,6 +117,71 @@ def load_av2_scenario(
     )
 
 
+def read_scenario_table(path: Path) -> pd.DataFrame:
+    try:
+        return pd.read_parquet(path)
+    except Exception as error:  # pyarrow raises many types for a truncated or foreign file
+        raise DataError(path, "unreadable", f"not a readable parquet file ({type(error).__name__}: {error})") from None
+
+
+def check_scenario_table(frame: pd.DataFrame, path: Path, require_future: bool) -> None:
+    """What av2's `load_argoverse_scenario_parquet` assumes without checking, checked in words.
+
+    It reads the scenario's fields from the row labelled 0, groups states by `track_id` taking each
+    track's type and category from its first row, and interpolates `num_timestamps` timestamps; a file
+    that breaks one of these either fails inside it with a message that names no field, or loads wrong.
+    """
+    missing = [column for column in SCENARIO_COLUMNS if column not in frame.columns]
+    if missing:
+        raise DataError(path, "missing_column", f"columns {missing} are missing (av2 scenario schema)")
+    if frame.empty:
+        raise DataError(path, "empty", "the scenario table has no rows")
+    if not frame.index.is_unique or 0 not in frame.index:
+        raise DataError(
+            path, "bad_index", "the stored row index must be unique and hold 0 (av2 reads the scenario fields at 0)"
+        )
+    for column, kind in SCENARIO_DTYPES.items():
+        dtype = frame[column].dtype
+        if getattr(dtype, "kind", "O") not in DTYPE_KINDS[kind]:
+            raise DataError(path, "wrong_dtype", f"column {column!r} has dtype {dtype}, expected {kind}")
+    for column in SCENARIO_CONSTANTS:
+        values = frame[column].unique()
+        if len(values) != 1:
+            raise DataError(path, "inconsistent", f"column {column!r} holds {len(values)} values, one per scenario")
+    num_timestamps = int(frame["num_timestamps"].iloc[0])
+    expected = AV2_NUM_OBSERVED + AV2_NUM_FUTURE
+    observed_only = not require_future and num_timestamps == AV2_NUM_OBSERVED
+    if num_timestamps != expected and not observed_only:
+        unscored = "" if require_future else f" or {AV2_NUM_OBSERVED} (observed only)"
+        raise DataError(
+            path,
+            "wrong_horizon",
+            f"field 'num_timestamps' is {num_timestamps}, expected {expected}{unscored} "
+            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future; only the test split may lack the future)",
+        )
+    timestep = frame["timestep"].to_numpy()
+    if timestep.min() < 0 or timestep.max() >= num_timestamps:
+        raise DataError(
+            path,
+            "timestep_out_of_range",
+            f"column 'timestep' spans [{timestep.min()}, {timestep.max()}], outside [0, {num_timestamps}) "
+            "given by 'num_timestamps'",
+        )
+    for column, allowed in (("object_type", OBJECT_TYPE_VALUES), ("object_category", TRACK_CATEGORY_VALUES)):
+        unknown = set(frame[column].unique()) - allowed
+        if unknown:
+            raise DataError(
+                path, "unknown_type", f"column {column!r} holds {sorted(map(str, unknown))}, not av2 values"
+            )
+        per_track = frame.groupby("track_id")[column].nunique()
+        if (per_track > 1).any():
+            track = per_track.index[np.argmax(per_track.to_numpy() > 1)]
+            raise DataError(path, "inconsistent", f"column {column!r} changes within track {track!r}")
+    focal = frame["focal_track_id"].iloc[0]
+    if not (frame["track_id"] == focal).any():
+        raise DataError(path, "missing_agent", f"field 'focal_track_id' {focal!r} has no rows in column 'track_id'")
+
+
 def _only_file(directory: Path, pattern: str) -> Path:
     matches = sorted(directory.glob(pattern))
     if len(matches) != 1:
@@ -90,14 +192,6 @@ def _only_file(directory: Path, pattern: str) -> Path:
 
 def _agents(scenario, path: Path, num_observed: int, num_future: int) -> Agents:
     """Scatter the tracks' object states into dense [A, T] arrays, the focal track first."""
-    expected = AV2_NUM_OBSERVED + AV2_NUM_FUTURE
-    if len(scenario.timestamps_ns) != expected:
-        raise DataError(
-            path,
-            "wrong_horizon",
-            f"field 'num_timestamps' is {len(scenario.timestamps_ns)}, expected {expected} "
-            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future)",
-        )
     first_step = AV2_NUM_OBSERVED - num_observed
     num_steps = num_observed + num_future
     tracks = sorted(scenario.tracks, key=lambda track: track.track_id != scenario.focal_track_id)
@@ -219,29 +313,6 @@ def map_drivable_area(static_map: ArgoverseStaticMap, path: Path) -> DrivableAre
         if not np.isfinite(polygon).all():
             raise DataError(path, "nan_coordinates", "field 'drivable_areas' has a non-finite vertex")
     return DrivableArea.from_polygons(polygons)
-
-
-def resample_polylines(polylines: list[np.ndarray], num_points: int) -> np.ndarray:
-    """[L, num_points, 2] float32: each polyline resampled at equal arc-length spacing, ends kept.
-
-    Polylines are padded with their last point (zero-length segments add no length), so the
-    interpolation runs once over all of them.
-    """
-    longest = max(len(line) for line in polylines)
-    padded = np.stack([np.concatenate([line, np.repeat(line[-1:], longest - len(line), 0)]) for line in polylines])
-    if longest == 1:
-        return np.repeat(padded, num_points, axis=1).astype(np.float32)
-    segment_length = np.linalg.norm(np.diff(padded, axis=1), axis=-1)
-    arc = np.concatenate([np.zeros((len(padded), 1)), np.cumsum(segment_length, axis=1)], axis=1)  # [L, N]
-    target = arc[:, -1:] * np.linspace(0.0, 1.0, num_points)[None, :]  # [L, P]
-    # the segment each target falls in: last arc point at or below it, never the final point
-    segment = np.clip((arc[:, None, :] <= target[:, :, None]).sum(-1) - 1, 0, longest - 2)
-    start = np.take_along_axis(arc, segment, axis=1)
-    length = np.take_along_axis(segment_length, segment, axis=1)
-    fraction = np.where(length > 0, (target - start) / np.where(length > 0, length, 1.0), 0.0)
-    rows = np.arange(len(padded))[:, None]
-    a, b = padded[rows, segment], padded[rows, segment + 1]
-    return (a + fraction[..., None] * (b - a)).astype(np.float32)
 
 
 def turn_directions(centerline: np.ndarray) -> np.ndarray:

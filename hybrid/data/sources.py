@@ -6,6 +6,9 @@ train/val/test folders when `data.root` has them, otherwise by a seeded shuffle 
 file list that fills val first, then test, then train (one scenario still makes a val split).
 Either way the result is cached under `data.cache_dir/<hash>/` and reused while the hash of
 the config, the file list and the loader code is unchanged.
+
+Only the test split is never scored, so only there may a file hold the observed steps alone (the
+released AV1 `test_obs`); `load_prediction_scenes` reads what `hybrid.predict` predicts the same way.
 """
 
 from __future__ import annotations
@@ -13,7 +16,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import hashlib
 import logging
 import math
 from concurrent.futures import ProcessPoolExecutor
@@ -23,23 +25,25 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from hybrid.data.argoverse1 import AV1_DT, load_av1_csv
-from hybrid.data.cache import config_hash, read_cache, read_manifest, write_cache
+from hybrid.data.argoverse1_map import add_av1_map, map_fingerprint
+from hybrid.data.cache import CACHE_FORMAT_VERSION, read_cache, read_manifest, write_cache
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError, SkipReport
 from hybrid.data.scene import Scene
+from hybrid.files import file_lock
+from hybrid.hashing import FileDigests, code_hash, config_hash
 from hybrid.validation import ConfigError
 
 SPLITS = ("train", "val", "test")
 # folder names of the splits in the released datasets (AV1: train, val, test_obs; AV2: train, val, test)
 SPLIT_FOLDERS = {"train": ("train",), "val": ("val", "validation"), "test": ("test", "test_obs")}
 SOURCE_DT = {"av1": AV1_DT, "av2": 0.1}  # both Argoverse releases are sampled at 10 Hz
-# code whose changes must invalidate cached scenes, per source
-SOURCE_CODE = {
-    "synthetic": ("scene.py", "synthetic"),
-    "av1": ("scene.py", "argoverse1.py"),
-    "av2": ("scene.py", "argoverse2.py"),
-}
+# the module whose import closure (every loader, the generator, Scene, the cache) keys the cached scenes
+LOADER_MODULE = "hybrid.data.sources"
+DIGEST_MEMO = "file_digests.json"  # in data.cache_dir: content digests of input files by (path, size, mtime)
+MAP_KEYS = ("map_root", "map_radius")  # hashed only when data.map_root is set, so map-free keys stay as they were
 NOT_HASHED = ("cache_dir", "num_workers")  # they change where and how fast, not what
+UNSCORED_SPLITS = ("test",)  # splits whose files may lack the future (no metric reads it)
 
 log = logging.getLogger(__name__)
 
@@ -59,28 +63,38 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
     else:
         _check_dt(cfg)
         items = assign_splits(cfg)
+        digests = FileDigests(Path(cfg.cache_dir) / DIGEST_MEMO)
         fingerprint = [
-            [split, str(path.relative_to(cfg.root)), _size(path)] for split in SPLITS for path in items[split]
+            [split, str(path.relative_to(cfg.root)), digests.digest(path)] for split in SPLITS for path in items[split]
         ]
+        digests.save()
+        if cfg.map_root:
+            fingerprint.append(["map_files", *_map_fingerprint(cfg)])
     key = data_hash(cfg, fingerprint)
     cache_dir = Path(cfg.cache_dir) / key
-
-    cached = read_cache(cache_dir, key)
-    if cached is not None:
-        cached = {split: cached[split] for split in SPLITS}
-        skipped = SkipReport.from_dict(read_manifest(cache_dir).extra["skipped"])
-        log.info("loaded %s scenes from %s", {s: len(v) for s, v in cached.items()}, cache_dir)
-        return LoadedData(cached, key, skipped, cache_dir)
-
-    if cfg.name == "synthetic":
-        splits, skipped = _generate(cfg, progress), SkipReport()
-    else:
-        splits, skipped = _parse(cfg, items, progress)
-    if skipped:
-        log.warning("%s: %s", cfg.name, skipped.summary())
-    write_cache(cache_dir, splits, key, extra={"source": cfg.name, "skipped": skipped.to_dict()})
+    with file_lock(cache_dir.with_name(f"{key}.lock")):  # commands started together build it once
+        loaded = _read_loaded(cache_dir, key)  # built by another command while this one waited
+        if loaded is not None:
+            return loaded
+        if cfg.name == "synthetic":
+            splits, skipped = _generate(cfg, progress), SkipReport()
+        else:
+            splits, skipped = _parse(cfg, items, progress)
+        if skipped:
+            log.warning("%s: %s", cfg.name, skipped.summary())
+        write_cache(cache_dir, splits, key, extra={"source": cfg.name, "skipped": skipped.to_dict()})
     log.info("cached %s scenes in %s", {s: len(v) for s, v in splits.items()}, cache_dir)
     return LoadedData(splits, key, skipped, cache_dir)
+
+
+def _read_loaded(cache_dir: Path, key: str) -> LoadedData | None:
+    cached = read_cache(cache_dir, key)
+    if cached is None:
+        return None
+    cached = {split: cached[split] for split in SPLITS}
+    skipped = SkipReport.from_dict(read_manifest(cache_dir).extra["skipped"])
+    log.info("loaded %s scenes from %s", {s: len(v) for s, v in cached.items()}, cache_dir)
+    return LoadedData(cached, key, skipped, cache_dir)
 
 
 def data_hash(cfg: DataConfig, fingerprint: list) -> str:
@@ -91,12 +105,13 @@ def data_hash(cfg: DataConfig, fingerprint: list) -> str:
     else:
         settings.pop("synthetic")
         settings["root"] = str(Path(cfg.root).resolve())
-    package = Path(__file__).parent
-    code = hashlib.sha256()
-    for name in SOURCE_CODE[cfg.name]:
-        for path in sorted((package / name).rglob("*.py")) if (package / name).is_dir() else [package / name]:
-            code.update(path.name.encode() + path.read_bytes())
-    return config_hash({"data": settings, "files": fingerprint, "code": code.hexdigest()})
+    if cfg.map_root:
+        settings["map_root"] = str(Path(cfg.map_root).resolve())
+    else:
+        for key in MAP_KEYS:
+            settings.pop(key)
+    payload = {"data": settings, "files": fingerprint, "code": code_hash(LOADER_MODULE)}
+    return config_hash(CACHE_FORMAT_VERSION, payload)
 
 
 def split_seed(seed: int, split: str) -> int:
@@ -110,7 +125,7 @@ def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
     if not root.is_dir():
         raise ConfigError(f"config key 'data.root' = {cfg.root!r} is not a directory")
     wanted = {split: getattr(cfg, f"num_{split}") for split in SPLITS}
-    folders = {split: next((root / n for n in SPLIT_FOLDERS[split] if (root / n).is_dir()), None) for split in SPLITS}
+    folders = split_folders(root)
     if any(folders.values()):
         chosen = {}
         for split, folder in folders.items():
@@ -151,6 +166,11 @@ def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
     return chosen
 
 
+def split_folders(root: Path) -> dict[str, Path | None]:
+    """The folder of each split under `root`, by the released datasets' names; None where absent."""
+    return {split: next((root / n for n in SPLIT_FOLDERS[split] if (root / n).is_dir()), None) for split in SPLITS}
+
+
 def list_items(directory: Path, source: str) -> list[Path]:
     """Sorted AV1 CSV files, or AV2 scenario directories (those holding a scenario parquet)."""
     if source == "av1":
@@ -158,8 +178,17 @@ def list_items(directory: Path, source: str) -> list[Path]:
     return sorted({path.parent for path in directory.rglob("scenario_*.parquet")})
 
 
-def _size(path: Path) -> int:
-    return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.iterdir() if p.is_file())
+def _map_fingerprint(cfg: DataConfig) -> list[list]:
+    """The map files as part of the cache key: a different map is a different dataset."""
+    if not Path(cfg.map_root).is_dir():
+        raise ConfigError(f"config key 'data.map_root' = {cfg.map_root!r} is not a directory")
+    fingerprint = map_fingerprint(cfg.map_root)
+    if not fingerprint:
+        raise ConfigError(
+            f"config key 'data.map_root' = {cfg.map_root!r} holds no Argoverse 1 map files "
+            "(argoverse-api's map_files/: pruned_argoverse_*_vector_map.xml and the *.npy rasters)"
+        )
+    return fingerprint
 
 
 def _check_dt(cfg: DataConfig) -> None:
@@ -185,7 +214,15 @@ def _generate(cfg: DataConfig, progress: bool) -> dict[str, list[Scene]]:
     }
 
 
-def _load_one(source: str, num_observed: int, num_future: int, path: Path) -> Scene | DataError:
+def _load_one(
+    source: str,
+    num_observed: int,
+    num_future: int,
+    map_root: str | None,
+    map_radius: float,
+    path: Path,
+    require_future: bool,
+) -> Scene | DataError:
     """Parse one item; a DataError is returned, not raised, so the caller decides to skip or stop."""
     if source == "av1":
         loader = load_av1_csv
@@ -193,22 +230,26 @@ def _load_one(source: str, num_observed: int, num_future: int, path: Path) -> Sc
         # imported on use: av2 is an optional extra that only this source needs
         from hybrid.data.argoverse2 import load_av2_scenario as loader
     try:
-        return loader(path, num_observed, num_future)
+        scene = loader(path, num_observed, num_future, require_future=require_future)
+        return add_av1_map(scene, map_root, map_radius) if map_root else scene
     except DataError as error:
         return error
 
 
 def _parse(cfg: DataConfig, items: dict[str, list[Path]], progress: bool) -> tuple[dict[str, list[Scene]], SkipReport]:
     """Parse every item, in `num_workers` processes when more than one; honour `skip_invalid`."""
-    jobs = [(split, path) for split in SPLITS for path in items[split]]
-    load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future)
+    jobs = [(split, path) for split, paths in items.items() for path in paths]
+    load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future, cfg.map_root, cfg.map_radius)
     splits: dict[str, list[Scene]] = {split: [] for split in SPLITS}
     skipped = SkipReport()
     parallel = cfg.num_workers > 1 and len(jobs) > 1
     with ProcessPoolExecutor(cfg.num_workers) if parallel else contextlib.nullcontext() as pool:
         paths = [path for _, path in jobs]
+        require_future = [split not in UNSCORED_SPLITS for split, _ in jobs]
         chunk = max(1, len(jobs) // (4 * max(cfg.num_workers, 1)))
-        results = pool.map(load, paths, chunksize=chunk) if parallel else map(load, paths)
+        results = (
+            pool.map(load, paths, require_future, chunksize=chunk) if parallel else map(load, paths, require_future)
+        )
         for (split, _), result in zip(
             jobs, tqdm(results, total=len(jobs), desc=cfg.name, disable=not progress), strict=True
         ):
@@ -221,3 +262,31 @@ def _parse(cfg: DataConfig, items: dict[str, list[Path]], progress: bool) -> tup
             else:
                 splits[split].append(result)
     return splits, skipped
+
+
+def load_prediction_scenes(cfg: DataConfig, progress: bool = True) -> tuple[list[Scene], SkipReport]:
+    """Every item of the test folder when `data.root` has split folders, else every item under it.
+
+    Unlike `load_splits` this takes all of them (no `data.num_test` cap, a leaderboard file needs
+    every sequence) and caches nothing: prediction reads each file once. Files may lack the future.
+    """
+    if cfg.name == "synthetic":
+        raise ConfigError("config key 'data.name' = 'synthetic': prediction files are for data=av1 or data=av2")
+    _check_dt(cfg)
+    root = Path(cfg.root)
+    if not root.is_dir():
+        raise ConfigError(f"config key 'data.root' = {cfg.root!r} is not a directory")
+    folders = split_folders(root)
+    if any(folders.values()):
+        if folders["test"] is None:
+            raise ConfigError(
+                f"config key 'data.root' = {cfg.root!r} has split folders but no test folder {SPLIT_FOLDERS['test']}"
+            )
+        root = folders["test"]
+    items = list_items(root, cfg.name)
+    if not items:
+        raise ConfigError(f"config key 'data.root' = {cfg.root!r}: {root} holds no {cfg.name} scenarios")
+    splits, skipped = _parse(cfg, {"test": items}, progress)
+    if skipped:
+        log.warning("%s: %s", cfg.name, skipped.summary())
+    return splits["test"], skipped

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from av2.map.map_api import ArgoverseStaticMap
 
-from hybrid.data.argoverse2 import load_av2_scenario, map_drivable_area, map_lanes, resample_polylines, turn_directions
+from hybrid.data.argoverse2 import load_av2_scenario, map_drivable_area, map_lanes, turn_directions
 from hybrid.data.errors import DataError
 from hybrid.data.scene import NO_LANE, TrafficLight, TurnDirection
 
@@ -83,16 +83,6 @@ def test_every_shared_map_converts(shared_data: Path):
         assert len(area) == len(static_map.vector_drivable_areas) > 0 and np.isfinite(area.vertices).all()
 
 
-def test_resampling_spaces_points_evenly_and_keeps_the_ends():
-    corner = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 0.0], [4.0, 4.0]])  # an L with a repeated point
-    short = np.array([[1.0, 1.0], [1.0, 2.0]])
-    resampled = resample_polylines([corner, short], 9)
-    steps = np.linalg.norm(np.diff(resampled, axis=1), axis=-1)
-    np.testing.assert_allclose(steps[0], 1.0, atol=1e-6)
-    np.testing.assert_allclose(steps[1], 0.125, atol=1e-6)
-    np.testing.assert_allclose(resampled[:, [0, -1]], [[corner[0], corner[-1]], [short[0], short[-1]]])
-
-
 def test_turn_direction_from_heading_change():
     angle = np.linspace(0, np.pi / 2, 20)
     left = np.stack([np.sin(angle), 1 - np.cos(angle)], -1)  # a quarter circle turning counter-clockwise
@@ -158,7 +148,7 @@ BAD_INPUTS = [
         _truncate("scenario_*.parquet"),
         f"scenario_{SCENARIO_ID}.parquet",
         "unreadable",
-        "cannot read",
+        "not a readable parquet file",
     ),
     ("truncated_map", _truncate("log_map_archive_*.json"), f"log_map_archive_{SCENARIO_ID}.json", "unreadable", "map"),
     ("nan_position", _nan_position, f"scenario_{SCENARIO_ID}.parquet", "nan_coordinates", "'position_x'"),
@@ -174,3 +164,19 @@ def test_bad_input_raises_data_error_naming_file_and_field(scenario_copy: Path, 
         load_av2_scenario(scenario_copy)
     assert caught.value.problem == problem
     assert str(scenario_copy / file_name) in str(caught.value) and named in str(caught.value)
+
+
+def test_observed_only_scenario_loads_unless_the_future_is_required(scenario_dir: Path, scenario_copy: Path):
+    path = next(scenario_copy.glob("scenario_*.parquet"))
+    frame = pd.read_parquet(path)
+    observed = frame[frame.timestep < 50].copy()
+    observed["end_timestamp"] = observed["start_timestamp"] + 49 * 100_000_000  # 10 Hz, in ns
+    observed["num_timestamps"] = 50
+    observed.to_parquet(path)
+    full, scene = load_av2_scenario(scenario_dir), load_av2_scenario(scenario_copy, require_future=False)
+    assert (scene.num_steps, scene.current_step) == (110, 49) and not scene.agents.valid[:, 50:].any()
+    np.testing.assert_array_equal(scene.agents.position[0, :50], full.agents.position[0, :50])
+    assert set(scene.agents.id[scene.agents.scored]) == set(full.agents.id[full.agents.scored])
+    with pytest.raises(DataError, match=r"'num_timestamps' is 50, expected 110 .*only the test split") as caught:
+        load_av2_scenario(scenario_copy)
+    assert caught.value.problem == "wrong_horizon"
