@@ -6,16 +6,22 @@ train/val/test folders when `data.root` has them, otherwise by a seeded shuffle 
 file list that fills val first, then test, then train (one scenario still makes a val split).
 Either way the result is cached under `data.cache_dir/<hash>/` and reused while the hash of
 the config, the file list and the loader code is unchanged.
+
+Argoverse files are parsed in `data.num_workers` processes, a few small chunks in flight at a time,
+and each scene goes to the cache writer as it arrives in file order, so preparing a dataset of any
+size holds about one shard per split. The splits come back as lazy `SceneShards` over the cache.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 import hashlib
+import itertools
 import logging
 import math
+from collections import deque
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -23,7 +29,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from hybrid.data.argoverse1 import AV1_DT, load_av1_csv
-from hybrid.data.cache import config_hash, read_cache, read_manifest, write_cache
+from hybrid.data.cache import CacheWriter, SceneShards, config_hash, read_cache, read_manifest
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError, SkipReport
 from hybrid.data.scene import Scene
@@ -40,13 +46,15 @@ SOURCE_CODE = {
     "av2": ("scene.py", "argoverse2.py"),
 }
 NOT_HASHED = ("cache_dir", "num_workers")  # they change where and how fast, not what
+CHUNK_SIZE = 16  # files per worker task: small, so few parsed scenes wait in flight
+CHUNKS_IN_FLIGHT = 2  # per worker: one being parsed, one queued
 
 log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass
 class LoadedData:
-    splits: dict[str, list[Scene]]  # train / val / test
+    splits: dict[str, SceneShards]  # train / val / test, read lazily from the cache
     manifest_hash: str  # the cache key: hash of the data config, the input files and the loader code
     skipped: SkipReport
     cache_dir: Path
@@ -66,21 +74,26 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
     cache_dir = Path(cfg.cache_dir) / key
 
     cached = read_cache(cache_dir, key)
-    if cached is not None:
-        cached = {split: cached[split] for split in SPLITS}
-        skipped = SkipReport.from_dict(read_manifest(cache_dir).extra["skipped"])
-        log.info("loaded %s scenes from %s", {s: len(v) for s, v in cached.items()}, cache_dir)
-        return LoadedData(cached, key, skipped, cache_dir)
-
-    if cfg.name == "synthetic":
-        splits, skipped = _generate(cfg, progress), SkipReport()
+    if cached is None:
+        writer = CacheWriter(cache_dir, key, SPLITS)
+        if cfg.name == "synthetic":
+            for split, scenes in _generate(cfg, progress).items():
+                for scene in scenes:
+                    writer.add(split, scene)
+            skipped = SkipReport()
+        else:
+            skipped = _parse(cfg, items, writer, progress)
+        if skipped:
+            log.warning("%s: %s", cfg.name, skipped.summary())
+        writer.finish(extra={"source": cfg.name, "skipped": skipped.to_dict()})
+        cached = read_cache(cache_dir, key)
+        if cached is None:
+            raise RuntimeError(f"the scene cache just written to {cache_dir} does not read back")
+        log.info("cached %s scenes in %s", {s: len(v) for s, v in cached.items()}, cache_dir)
     else:
-        splits, skipped = _parse(cfg, items, progress)
-    if skipped:
-        log.warning("%s: %s", cfg.name, skipped.summary())
-    write_cache(cache_dir, splits, key, extra={"source": cfg.name, "skipped": skipped.to_dict()})
-    log.info("cached %s scenes in %s", {s: len(v) for s, v in splits.items()}, cache_dir)
-    return LoadedData(splits, key, skipped, cache_dir)
+        log.info("loaded %s scenes from %s", {s: len(v) for s, v in cached.items()}, cache_dir)
+    skipped = SkipReport.from_dict(read_manifest(cache_dir).extra["skipped"])
+    return LoadedData({split: cached[split] for split in SPLITS}, key, skipped, cache_dir)
 
 
 def data_hash(cfg: DataConfig, fingerprint: list) -> str:
@@ -198,26 +211,52 @@ def _load_one(source: str, num_observed: int, num_future: int, path: Path) -> Sc
         return error
 
 
-def _parse(cfg: DataConfig, items: dict[str, list[Path]], progress: bool) -> tuple[dict[str, list[Scene]], SkipReport]:
-    """Parse every item, in `num_workers` processes when more than one; honour `skip_invalid`."""
+def _parse(cfg: DataConfig, items: dict[str, list[Path]], writer: CacheWriter, progress: bool) -> SkipReport:
+    """Parse every item into `writer`, in file order, in `num_workers` processes; honour `skip_invalid`."""
     jobs = [(split, path) for split in SPLITS for path in items[split]]
     load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future)
-    splits: dict[str, list[Scene]] = {split: [] for split in SPLITS}
+    workers = cfg.num_workers if cfg.num_workers > 1 and len(jobs) > 1 else 1
     skipped = SkipReport()
-    parallel = cfg.num_workers > 1 and len(jobs) > 1
-    with ProcessPoolExecutor(cfg.num_workers) if parallel else contextlib.nullcontext() as pool:
-        paths = [path for _, path in jobs]
-        chunk = max(1, len(jobs) // (4 * max(cfg.num_workers, 1)))
-        results = pool.map(load, paths, chunksize=chunk) if parallel else map(load, paths)
-        for (split, _), result in zip(
-            jobs, tqdm(results, total=len(jobs), desc=cfg.name, disable=not progress), strict=True
-        ):
+    label = f"parsing {cfg.name} ({workers} worker{'s' if workers > 1 else ''})"
+    results = ordered_map(load, [path for _, path in jobs], workers)
+    bar = tqdm(results, total=len(jobs), desc=label, unit="scenario", disable=not progress)
+    try:
+        for (split, _), result in zip(jobs, bar, strict=True):
             if isinstance(result, DataError):
                 if not cfg.skip_invalid:
-                    if parallel:
-                        pool.shutdown(wait=False, cancel_futures=True)
                     raise result
                 skipped.add(result)
             else:
-                splits[split].append(result)
-    return splits, skipped
+                writer.add(split, result)
+    finally:
+        results.close()  # stops the workers' queued chunks when a bad file ends the parse
+    return skipped
+
+
+def ordered_map(function: Callable, items: list, workers: int) -> Iterator:
+    """`map(function, items)` in `workers` processes, in order, with at most a few chunks in flight.
+
+    `ProcessPoolExecutor.map` submits every chunk at once, so results pile up while the consumer writes;
+    here a chunk is submitted only when an earlier one has been consumed, which bounds the scenes in memory.
+    """
+    if workers <= 1:
+        yield from map(function, items)
+        return
+    chunks = iter([items[i : i + CHUNK_SIZE] for i in range(0, len(items), CHUNK_SIZE)])
+    pool = ProcessPoolExecutor(workers)
+    try:
+        pending = deque(
+            pool.submit(_map_chunk, function, chunk) for chunk in itertools.islice(chunks, CHUNKS_IN_FLIGHT * workers)
+        )
+        while pending:
+            results = pending.popleft().result()
+            chunk = next(chunks, None)
+            if chunk is not None:
+                pending.append(pool.submit(_map_chunk, function, chunk))
+            yield from results
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _map_chunk(function: Callable, chunk: list) -> list:
+    return [function(item) for item in chunk]
