@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import pytest
 import rerun as rr
 from mlflow.tracking import MlflowClient
 
+from benchmarks.bench_av2 import replicate_scenarios
 from tests.cli import run_train
 
 VAL_KEYS = {"val_minADE", "val_minFDE", "val_MR", "val_brier_minFDE", "val_collision_rate", "val_feasible_rate"}
@@ -76,6 +78,17 @@ def test_baseline_on_argoverse2_fixture_has_every_metric(workspace, shared_data)
     assert len(found) == 2
     for run in found:
         assert VAL_KEYS | {"val_DAC"} <= set(run.data.metrics)
+
+
+def test_dl_stage_trains_on_replicated_argoverse2(workspace, shared_data, tmp_path):
+    root = tmp_path / "av2"
+    replicate_scenarios(shared_data / "av2" / "forecasting", root, 10)
+    data = ["data=av2", f"data.root={root}", "data.num_train=8", "data.num_val=2", "data.num_test=0"]
+    train(workspace, "stage=dl", "profile=smoke", *data, "trainer.max_epochs=1", "tracking.experiment=av2_dl")
+    _, found = runs(workspace, "av2_dl")
+    assert [r.data.tags["stage"] for r in found] == ["dl"]
+    metrics = found[0].data.metrics
+    assert VAL_KEYS | {"val_DAC", "dl_train_seconds"} <= set(metrics) and math.isfinite(metrics["val_minFDE"])
 
 
 def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):

@@ -1,16 +1,25 @@
-"""Sharded scene cache: round trip, invalidation by hash, damage detection, atomic writes."""
+"""Sharded scene cache: round trip, invalidation by hash, damage detection, atomic writes, streaming both ways."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
 import logging
+import pickle
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from hybrid.data.cache import MANIFEST_NAME, config_hash, read_cache, read_manifest, write_cache
+from hybrid.data.cache import (
+    MANIFEST_NAME,
+    CacheError,
+    CacheWriter,
+    config_hash,
+    read_cache,
+    read_manifest,
+    write_cache,
+)
 from hybrid.data.config import DataConfig
 from hybrid.data.scene import Agents, Lanes, Scene
 
@@ -115,3 +124,52 @@ def test_config_hash_is_stable_and_sensitive():
     assert config_hash(config) != config_hash(DataConfig(num_future=29))
     with pytest.raises(TypeError, match="stable JSON"):
         config_hash({"a": object()})
+
+
+def test_writer_writes_each_shard_once_full_and_the_manifest_last(tmp_path: Path):
+    writer = CacheWriter(tmp_path, "abc", ["train", "val"], shard_size=2)
+    for index in range(3):
+        writer.add("train", _scene(index))
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["train-00000.pkl"]  # half-written: no manifest
+    assert read_cache(tmp_path, "abc") is None
+    manifest = writer.finish()
+    assert [shard.count for shard in manifest.shards] == [2, 1] and manifest.counts == {"train": 3, "val": 0}
+    _assert_same(read_cache(tmp_path, "abc")["train"], [_scene(i) for i in range(3)])
+
+
+def test_writer_starts_a_new_shard_at_the_byte_limit(tmp_path: Path):
+    one_scene = len(pickle.dumps(_scene(0), protocol=5))
+    writer = CacheWriter(tmp_path, "abc", ["train"], shard_size=1000, shard_bytes=2 * one_scene)
+    for index in range(5):
+        writer.add("train", _scene(index))
+    assert [shard.count for shard in writer.finish().shards] == [2, 2, 1]
+
+
+def test_split_is_read_lazily_within_its_memory_budget(tmp_path: Path):
+    scenes = [_scene(i) for i in range(6)]
+    manifest = write_cache(tmp_path, {"train": scenes}, "abc", shard_size=1)
+    budget = 2 * max(shard.size for shard in manifest.shards)
+    train = read_cache(tmp_path, "abc", memory_budget=budget)["train"]
+    assert len(train) == 6 and not train._loaded and not train.fits_in_memory
+    _assert_same(list(train), scenes)
+    assert len(train._loaded) == 2  # the last two shards; the earlier ones were evicted
+    for index in (4, 0, -1, 2):
+        _assert_same([train[index]], [scenes[index]])
+        assert len(train._loaded) <= 2
+    _assert_same(train[1:4], scenes[1:4])
+    with pytest.raises(IndexError):
+        train[6]
+    copy = pickle.loads(pickle.dumps(train))  # e.g. into a DataLoader worker: the loaded shards stay behind
+    assert not copy._loaded
+    _assert_same(list(copy), scenes)
+    assert [list(indices) for indices in train.shard_ranges()] == [[i] for i in range(6)]
+
+
+def test_shard_changed_after_opening_fails_naming_the_file(tmp_path: Path):
+    write_cache(tmp_path, _splits(), "abc", shard_size=2)
+    train = read_cache(tmp_path, "abc")["train"]
+    shard = tmp_path / "train-00001.pkl"
+    shard.write_bytes(shard.read_bytes()[:-1])
+    assert train[0].scene_id == "scene-0"
+    with pytest.raises(CacheError, match=r"train-00001\.pkl"):
+        train[2]
