@@ -3,12 +3,14 @@ and the per-agent reference env computes what the batched env computes."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
 
 from benchmarks.__main__ import SCALING_FIGURE, main
+from benchmarks.bench_av2 import QUICK_COUNT
 from benchmarks.bench_rl import DT, PerAgentEnv
 from hybrid.rl.config import EnvConfig, RewardConfig, RLConfig
 from hybrid.rl.env import SubSceneVecEnv
@@ -36,9 +38,28 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
     report = out.read_text()
     assert "| PPO end to end vs naive 730 agent-steps/s |" in report
     assert "## Scaling" in report and f"![scaling]({SCALING_FIGURE})" in report
-    assert "## `python -m hybrid.train` by stage" in report
+    assert "## `python -m hybrid.train` by stage" in report and "## Argoverse 2 at scale" in report
+    av2 = results["av2"]
+    if av2["found"]:  # the shared AV2 sample is present
+        assert av2["prepare"]["scenarios"] == av2["iterate"]["scenarios"] == QUICK_COUNT
+        assert set(av2["throughput"]) >= {"1", "2"} and all(
+            t["scenarios_per_s"] > 0 for t in av2["throughput"].values()
+        )
+        assert av2["iterate"]["peak_rss_mib"] >= av2["iterate"]["baseline_rss_mib"] > 0
     assert (tmp_path / SCALING_FIGURE).stat().st_size > 0
     assert not list(tmp_path.glob("*.tmp*")) and not (tmp_path / "absent.db").exists()
+
+
+def test_only_reruns_its_suites_and_keeps_the_others_from_the_report(tmp_path, monkeypatch):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'absent.db'}")
+    out = tmp_path / "performance.md"
+    previous = {"synthetic": {"default_horizon_scenes_per_s": {"wall": 250.0}}, "machine": {"date": "2026-01-02"}}
+    out.write_text(f"# Performance\n\n```json\n{json.dumps(previous, indent=2)}\n```\n")
+    results = main(["--only", "pipeline", "--out", str(out)])
+    assert results["synthetic"] == previous["synthetic"] and results["pipeline"]["found"] is False
+    report = out.read_text()
+    assert "| synthetic scenes/s, 1 core | 250 | ≥ 200 | yes |" in report
+    assert "Rerun here: pipeline. Carried over unchanged from the report generated on 2026-01-02: synthetic." in report
 
 
 @pytest.mark.parametrize("goal_form", ["interpolated", "key"])
