@@ -5,16 +5,18 @@ from __future__ import annotations
 import logging
 import sys
 import types
+from concurrent.futures import Future
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from hybrid.data import sources
 from hybrid.data.argoverse2 import NUM_LANE_POINTS
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError
 from hybrid.data.scene import Agents, Lanes, Scene
-from hybrid.data.sources import assign_splits, load_splits
+from hybrid.data.sources import CHUNK_SIZE, CHUNKS_IN_FLIGHT, assign_splits, load_splits, ordered_map
 from hybrid.validation import ConfigError
 
 
@@ -164,6 +166,36 @@ def test_worker_processes_give_the_same_scenes(shared_data: Path, tmp_path: Path
         assert _ids(parallel.splits[split]) == _ids(scenes)
         for a, b in zip(parallel.splits[split], scenes, strict=True):
             np.testing.assert_array_equal(a.agents.position, b.agents.position)
+
+
+class _InlineExecutor:
+    """Runs each submitted chunk at once and counts the submissions, to watch what is in flight."""
+
+    submitted = 0
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+
+    def submit(self, function, *args) -> Future:
+        _InlineExecutor.submitted += 1
+        future: Future = Future()
+        future.set_result(function(*args))
+        return future
+
+    def shutdown(self, wait: bool, cancel_futures: bool) -> None:
+        pass
+
+
+def test_parallel_map_keeps_file_order_with_a_few_chunks_in_flight(monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.setattr(sources, "ProcessPoolExecutor", _InlineExecutor)
+    monkeypatch.setattr(_InlineExecutor, "submitted", 0)
+    items = list(range(10 * CHUNK_SIZE + 3))
+    results = ordered_map(str, items, workers=2)
+    for consumed, item in enumerate(items, start=1):
+        assert next(results) == str(item)
+        # every chunk submitted is one being consumed, one already consumed, or one of the few queued ahead
+        assert _InlineExecutor.submitted <= -(-consumed // CHUNK_SIZE) + CHUNKS_IN_FLIGHT * 2
+    assert next(results, None) is None and _InlineExecutor.submitted == 11
 
 
 def test_config_mismatches_fail_naming_the_key(shared_data: Path, tmp_path: Path):
