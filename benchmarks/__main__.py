@@ -191,11 +191,14 @@ def av2_markdown(av2: dict) -> list[str]:
         f"| prepare ({prepare['workers']} parse workers, {prepare['shards']} shards) | {prepare['scenarios']} | "
         f"{prepare['cache_mib']:.0f} | {prepare['baseline_rss_mib']:.0f} | {prepare['peak_rss_mib']:.0f} | "
         f"{prepare['scenarios_per_s']:.1f} |",
-        f"| iterate the cache, file order then shard-shuffled (budget {iterate['memory_budget_mib']:.0f} MiB) | "
-        f"{iterate['scenarios']} | {iterate['cache_mib']:.0f} | {iterate['baseline_rss_mib']:.0f} | "
-        f"{iterate['peak_rss_mib']:.0f} | {iterate['in_order_scenarios_per_s']:.0f}, "
-        f"{iterate['shuffled_scenarios_per_s']:.0f} |",
     ]
+    for point in iterate:
+        lines.append(
+            f"| iterate {point['shards']} shards, file order then shard-shuffled "
+            f"(budget {point['memory_budget_mib']:.0f} MiB) | {point['scenarios']} | {point['cache_mib']:.0f} | "
+            f"{point['baseline_rss_mib']:.0f} | {point['peak_rss_mib']:.0f} | "
+            f"{point['in_order_scenarios_per_s']:.0f}, {point['shuffled_scenarios_per_s']:.0f} |"
+        )
     return lines
 
 

@@ -6,8 +6,9 @@ folder and files named after the new id, exactly as the released dataset lays th
 - throughput: scenarios/s of `load_splits` building a fresh cache (parse in `data.num_workers` processes,
   write shards, check them back), at 1, 2 and all cores, median over repeats;
 - memory: peak resident memory (VmHWM) of a fresh process that prepares the whole replicated set, and of
-  one that iterates it from the cache, in file order and in the shard-shuffled training order; beside it the
-  resident memory after the imports and the size of the cache, which an in-memory dataset would add.
+  one that iterates it from the cache, in file order and in the shard-shuffled training order, over the first
+  half of its shards and over all of them (both beyond the reader's budget: the peak should not grow); beside
+  it the resident memory after the imports and the size of the cache, which an in-memory dataset would add.
 Every measurement runs in its own subprocess, so no figure inherits another's pages. The parse workers'
 own memory is not in the figures: each holds at most one chunk of `CHUNK_SIZE` scenarios.
 
@@ -108,15 +109,18 @@ def measure_prepare(root: Path, cache: Path, count: int, workers: int) -> dict:
     }
 
 
-def measure_iterate(root: Path, cache: Path, count: int) -> dict:
-    """Runs in its own process: open the built cache and touch every scene, in file and in training order."""
+def measure_iterate(root: Path, cache: Path, count: int, shards: int) -> dict:
+    """Runs in its own process: open the built cache and touch every scene of its first `shards` shards,
+    in file and in training order."""
     import torch
 
+    from hybrid.data.cache import SceneShards
     from hybrid.data.dataset import ShardShuffleSampler
     from hybrid.data.sources import load_splits
 
     baseline = _status_mib("VmRSS")
-    train = load_splits(_config(root, cache, count, 1), progress=False).splits["train"]
+    split = load_splits(_config(root, cache, count, 1), progress=False).splits["train"]
+    train = SceneShards(split.directory, split.shards[:shards], split.memory_budget)
     start = time.perf_counter()
     agents = sum(len(scene.agents) for scene in train)
     in_order = time.perf_counter() - start
@@ -128,6 +132,7 @@ def measure_iterate(root: Path, cache: Path, count: int) -> dict:
         raise RuntimeError(f"the shuffled pass saw {shuffled_agents} agents, the ordered pass {agents}")
     return {
         "scenarios": len(train),
+        "shards": len(train.shards),
         "agents": agents,
         "in_order_scenarios_per_s": len(train) / in_order,
         "shuffled_scenarios_per_s": len(train) / shuffled,
@@ -171,7 +176,10 @@ def run(quick: bool = False) -> dict:
                 "peak_rss_mib": max(r["peak_rss_mib"] for r in runs),
             }
         prepare = _child("prepare", root, caches / "all", count, cores)
-        iterate = _child("iterate", root, caches / "all", count)
+        iterate = [
+            _child("iterate", root, caches / "all", count, shards)
+            for shards in sorted({max(1, prepare["shards"] // 2), prepare["shards"]})
+        ]
     return {
         "found": True,
         "source_scenarios": len(list(source.rglob("scenario_*.parquet"))),
@@ -192,10 +200,8 @@ if __name__ == "__main__":
     parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        kind, root, cache, count, *workers = args.child
-        if kind == "prepare":
-            print(json.dumps(measure_prepare(Path(root), Path(cache), int(count), int(workers[0]))))
-        else:
-            print(json.dumps(measure_iterate(Path(root), Path(cache), int(count))))
+        kind, root, cache, count, number = args.child  # number: parse workers, or shards to iterate
+        measure = measure_prepare if kind == "prepare" else measure_iterate
+        print(json.dumps(measure(Path(root), Path(cache), int(count), int(number))))
     else:
         print(json.dumps(run(args.quick), indent=2))

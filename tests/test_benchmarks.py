@@ -41,11 +41,11 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
     assert "## `python -m hybrid.train` by stage" in report and "## Argoverse 2 at scale" in report
     av2 = results["av2"]
     if av2["found"]:  # the shared AV2 sample is present
-        assert av2["prepare"]["scenarios"] == av2["iterate"]["scenarios"] == QUICK_COUNT
+        assert av2["prepare"]["scenarios"] == av2["iterate"][-1]["scenarios"] == QUICK_COUNT
         assert set(av2["throughput"]) >= {"1", "2"} and all(
             t["scenarios_per_s"] > 0 for t in av2["throughput"].values()
         )
-        assert av2["iterate"]["peak_rss_mib"] >= av2["iterate"]["baseline_rss_mib"] > 0
+        assert all(point["peak_rss_mib"] >= point["baseline_rss_mib"] > 0 for point in av2["iterate"])
     assert (tmp_path / SCALING_FIGURE).stat().st_size > 0
     assert not list(tmp_path.glob("*.tmp*")) and not (tmp_path / "absent.db").exists()
 
