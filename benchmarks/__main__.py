@@ -153,14 +153,16 @@ def pipeline_markdown(pipeline: dict) -> list[str]:
 
 
 def _carried_over_note(results: dict) -> list[str]:
-    kept = results.get("carried_over")
+    """Which suites this run measured and, by date, which it kept from the report it replaced."""
+    kept: dict[str, list[str]] = {}
+    for name, date in results["suite_dates"].items():
+        if name not in results["measured"]:
+            kept.setdefault(date, []).append(name)
     if not kept:
         return []
-    return [
-        "",
-        f"Rerun here: {', '.join(results['rerun'])}. Carried over unchanged from the report generated on "
-        f"{kept['date']}: {', '.join(kept['suites'])}.",
-    ]
+    rerun = ", ".join(results["measured"])
+    carried = "; ".join(f"{', '.join(names)} from {date}" for date, names in sorted(kept.items()))
+    return ["", f"Measured on this date: {rerun}. Carried over unchanged from earlier reports: {carried}."]
 
 
 def av2_markdown(av2: dict) -> list[str]:
@@ -223,19 +225,20 @@ def main(argv: list[str] | None = None) -> dict:
             extra = {"figure": args.out.parent / SCALING_FIGURE} if name == "scaling" else {}
             results[name] = run(quick=args.quick, **extra)
     results["seconds"] = time.perf_counter() - started
-    if args.only:
-        previous = previous_results(args.out)
-        kept = [name for name in SUITES if name not in args.only and name in previous]
-        results.update({name: previous[name] for name in kept})
-        if kept:
-            results["rerun"] = sorted(args.only)
-            results["carried_over"] = {"date": previous["machine"]["date"], "suites": kept}
     results["machine"] = {
         "date": datetime.now(timezone.utc).strftime("%Y-%m-%d"),
         "processor": platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(),
         "torch": torch.__version__,
     }
+    results["measured"] = [name for name in SUITES if name in results]
+    results["suite_dates"] = dict.fromkeys(results["measured"], results["machine"]["date"])
+    if args.only:
+        previous = previous_results(args.out)
+        kept = [name for name in SUITES if name not in args.only and name in previous]
+        results.update({name: previous[name] for name in kept})
+        earlier = previous.get("suite_dates", {})
+        results["suite_dates"].update({name: earlier.get(name, previous["machine"]["date"]) for name in kept})
     results["targets"] = [{"figure": n, "value": v, "target": t, "met": m} for n, v, t, m in targets(results)]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile("w", dir=args.out.parent, delete=False, suffix=".tmp") as handle:

@@ -59,7 +59,8 @@ def test_only_reruns_its_suites_and_keeps_the_others_from_the_report(tmp_path, m
     assert results["synthetic"] == previous["synthetic"] and results["pipeline"]["found"] is False
     report = out.read_text()
     assert "| synthetic scenes/s, 1 core | 250 | ≥ 200 | yes |" in report
-    assert "Rerun here: pipeline. Carried over unchanged from the report generated on 2026-01-02: synthetic." in report
+    note = "Measured on this date: pipeline. Carried over unchanged from earlier reports: synthetic from 2026-01-02."
+    assert note in report
 
 
 @pytest.mark.parametrize("goal_form", ["interpolated", "key"])
