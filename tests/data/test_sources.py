@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from hybrid.data import sources
-from hybrid.data.argoverse2 import NUM_LANE_POINTS
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError
+from hybrid.data.geometry import NUM_LANE_POINTS
 from hybrid.data.scene import Agents, Lanes, Scene
 from hybrid.data.sources import CHUNK_SIZE, CHUNKS_IN_FLIGHT, assign_splits, load_splits, ordered_map
 from hybrid.validation import ConfigError
