@@ -171,8 +171,9 @@ def av2_markdown(av2: dict) -> list[str]:
         return [*lines, f"Not measured: {av2['reason']} (see `benchmarks/bench_av2.py`)."]
     prepare, iterate = av2["prepare"], av2["iterate"]
     lines += [
-        f"{av2['replicated_scenarios']} scenarios replicated under new ids from the shared AV2 sample's "
-        f"{av2['source_scenarios']} (`benchmarks/bench_av2.py`), {av2['cores']} cores. Preprocessing throughput "
+        f"{av2['replicated_scenarios']} scenarios replicated under new ids from {av2['source_scenarios']} "
+        f"scenario{'s' if av2['source_scenarios'] != 1 else ''} of the shared AV2 sample (`benchmarks/bench_av2.py`), "
+        f"{av2['cores']} cores. Preprocessing throughput "
         f"is `load_splits` building a fresh cache of {av2['throughput_scenarios']} of them (parse, write the "
         f"shards, check them back), median of {av2['repeats']} runs. These are wall-clock figures: on a shared "
         "machine they are noisy, hence medians.",
