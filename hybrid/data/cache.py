@@ -201,6 +201,13 @@ class SceneShards(Sequence[Scene]):
         """Whether every shard of the split stays loaded at once."""
         return self.nbytes <= self.memory_budget
 
+    def leading_within_budget(self) -> SceneShards:
+        """The first shards whose sizes add up to at most the memory budget (at least one shard), so a pass that
+        keeps every scene it sees (e.g. the dataset card) stays within the budget; the whole split when it fits."""
+        sizes = itertools.accumulate(shard.size for shard in self.shards)
+        count = max(1, sum(1 for total in sizes if total <= self.memory_budget))
+        return SceneShards(self.directory, self.shards[:count], self.memory_budget)
+
     def shard_ranges(self) -> list[range]:
         """The indices each shard holds, in order."""
         return [range(start, stop) for start, stop in itertools.pairwise(self.starts)]

@@ -8,6 +8,7 @@ describes; every run then logs it to MLflow. Split sizes and the card's headline
 from __future__ import annotations
 
 import json
+import logging
 import os
 import tempfile
 from pathlib import Path
@@ -21,14 +22,22 @@ from hybrid.data.sources import LoadedData, load_splits
 from hybrid.errors import exit_on_user_error
 
 register_configs()
+log = logging.getLogger(__name__)
 
 
 def ensure_card(loaded: LoadedData) -> dict:
-    """The card of the training split, written once per cache."""
+    """The card of the training split, written once per cache.
+
+    The card keeps every scene it describes, so a split beyond the cache's memory budget is described by its
+    leading shards within the budget: a random sample, since the files are shuffled before they are sharded.
+    """
     path = loaded.cache_dir / "card.json"
     if all((loaded.cache_dir / name).exists() for name in CARD_FILES):
         return json.loads(path.read_text())
-    scenes = loaded.splits["train"] or loaded.splits["val"]
+    split = loaded.splits["train"] or loaded.splits["val"]
+    scenes = split.leading_within_budget()
+    if len(scenes) < len(split):
+        log.info("dataset card: the first %d of %d scenes (the cache's memory budget)", len(scenes), len(split))
     return write_card(scenes, loaded.cache_dir)
 
 

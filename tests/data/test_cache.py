@@ -163,6 +163,9 @@ def test_split_is_read_lazily_within_its_memory_budget(tmp_path: Path):
     assert not copy._loaded
     _assert_same(list(copy), scenes)
     assert [list(indices) for indices in train.shard_ranges()] == [[i] for i in range(6)]
+    _assert_same(list(train.leading_within_budget()), scenes[:2])
+    whole = read_cache(tmp_path, "abc")["train"]
+    assert whole.fits_in_memory and len(whole.leading_within_budget()) == 6
 
 
 def test_shard_changed_after_opening_fails_naming_the_file(tmp_path: Path):
