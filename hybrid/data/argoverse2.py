@@ -7,6 +7,9 @@ around the benchmark's split point, as for Argoverse 1: the current step stays t
 
 Lane segments become lanes resampled to `num_lane_points` points by arc length. AV2 has no
 traffic-light states, so every lane is `TrafficLight.NONE`.
+
+With `require_future=False` (the unscored test split) a scenario that holds the 50 observed
+timestamps only loads too, its future steps unobserved (`valid=False`).
 """
 
 from __future__ import annotations
@@ -79,6 +82,7 @@ def load_av2_scenario(
     num_observed: int = AV2_NUM_OBSERVED,
     num_future: int = AV2_NUM_FUTURE,
     num_lane_points: int = NUM_LANE_POINTS,
+    require_future: bool = True,
 ) -> Scene:
     """Parse one scenario directory; raise `DataError` naming the file and the field for bad input."""
     check_range("data.num_observed", num_observed, 1, AV2_NUM_OBSERVED)
@@ -87,7 +91,7 @@ def load_av2_scenario(
     scenario_path = _only_file(scenario_dir, "scenario_*.parquet")
     map_path = _only_file(scenario_dir, "log_map_archive_*.json")
 
-    check_scenario_table(read_scenario_table(scenario_path), scenario_path)
+    check_scenario_table(read_scenario_table(scenario_path), scenario_path, require_future)
     try:
         scenario = load_argoverse_scenario_parquet(scenario_path)
     except Exception as error:  # anything the checks above did not foresee still names the file
@@ -120,7 +124,7 @@ def read_scenario_table(path: Path) -> pd.DataFrame:
         raise DataError(path, "unreadable", f"not a readable parquet file ({type(error).__name__}: {error})") from None
 
 
-def check_scenario_table(frame: pd.DataFrame, path: Path) -> None:
+def check_scenario_table(frame: pd.DataFrame, path: Path, require_future: bool) -> None:
     """What av2's `load_argoverse_scenario_parquet` assumes without checking, checked in words.
 
     It reads the scenario's fields from the row labelled 0, groups states by `track_id` taking each
@@ -145,12 +149,15 @@ def check_scenario_table(frame: pd.DataFrame, path: Path) -> None:
         if len(values) != 1:
             raise DataError(path, "inconsistent", f"column {column!r} holds {len(values)} values, one per scenario")
     num_timestamps = int(frame["num_timestamps"].iloc[0])
-    if num_timestamps != AV2_NUM_OBSERVED + AV2_NUM_FUTURE:
+    expected = AV2_NUM_OBSERVED + AV2_NUM_FUTURE
+    observed_only = not require_future and num_timestamps == AV2_NUM_OBSERVED
+    if num_timestamps != expected and not observed_only:
+        unscored = "" if require_future else f" or {AV2_NUM_OBSERVED} (observed only)"
         raise DataError(
             path,
             "wrong_horizon",
-            f"field 'num_timestamps' is {num_timestamps}, expected {AV2_NUM_OBSERVED + AV2_NUM_FUTURE} "
-            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future)",
+            f"field 'num_timestamps' is {num_timestamps}, expected {expected}{unscored} "
+            f"(AV2: {AV2_NUM_OBSERVED} observed + {AV2_NUM_FUTURE} future; only the test split may lack the future)",
         )
     timestep = frame["timestep"].to_numpy()
     if timestep.min() < 0 or timestep.max() >= num_timestamps:

@@ -7,6 +7,9 @@ file list that fills val first, then test, then train (one scenario still makes 
 Either way the result is cached under `data.cache_dir/<hash>/` and reused while the hash of
 the config, the file list and the loader code is unchanged.
 
+Only the test split is never scored, so only there may a file hold the observed steps alone (the
+released AV1 `test_obs`); `load_prediction_scenes` reads what `hybrid.predict` predicts the same way.
+
 Argoverse files are parsed in `data.num_workers` processes, a few small chunks in flight at a time,
 and each scene goes to the cache writer as it arrives in file order, so preparing a dataset of any
 size holds about one shard per split. The splits come back as lazy `SceneShards` over the cache.
@@ -16,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 import itertools
 import logging
 import math
@@ -30,26 +32,24 @@ from tqdm.auto import tqdm
 
 from hybrid.data.argoverse1 import AV1_DT, load_av1_csv
 from hybrid.data.argoverse1_map import add_av1_map, map_fingerprint
-from hybrid.data.cache import CacheWriter, SceneShards, config_hash, read_cache, read_manifest
+from hybrid.data.cache import CACHE_FORMAT_VERSION, CacheWriter, SceneShards, read_cache, read_manifest
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError, SkipReport
 from hybrid.data.scene import Scene
-from hybrid.filelock import file_lock
+from hybrid.files import file_lock
+from hybrid.hashing import FileDigests, code_hash, config_hash
 from hybrid.validation import ConfigError
 
 SPLITS = ("train", "val", "test")
 # folder names of the splits in the released datasets (AV1: train, val, test_obs; AV2: train, val, test)
 SPLIT_FOLDERS = {"train": ("train",), "val": ("val", "validation"), "test": ("test", "test_obs")}
 SOURCE_DT = {"av1": AV1_DT, "av2": 0.1}  # both Argoverse releases are sampled at 10 Hz
-# code whose changes must invalidate cached scenes, per source
-SOURCE_CODE = {
-    "synthetic": ("scene.py", "synthetic"),
-    "av1": ("scene.py", "argoverse1.py"),
-    "av2": ("scene.py", "argoverse2.py", "geometry.py"),
-}
-AV1_MAP_CODE = ("argoverse1_map.py", "geometry.py")  # hashed as well when data.map_root is set
+# the module whose import closure (every loader, the generator, Scene, the cache) keys the cached scenes
+LOADER_MODULE = "hybrid.data.sources"
+DIGEST_MEMO = "file_digests.json"  # in data.cache_dir: content digests of input files by (path, size, mtime)
 MAP_KEYS = ("map_root", "map_radius")  # hashed only when data.map_root is set, so map-free keys stay as they were
 NOT_HASHED = ("cache_dir", "num_workers")  # they change where and how fast, not what
+UNSCORED_SPLITS = ("test",)  # splits whose files may lack the future (no metric reads it)
 CHUNK_SIZE = 16  # files per worker task: small, so few parsed scenes wait in flight
 CHUNKS_IN_FLIGHT = 2  # per worker: one being parsed, one queued
 
@@ -71,9 +71,11 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
     else:
         _check_dt(cfg)
         items = assign_splits(cfg)
+        digests = FileDigests(Path(cfg.cache_dir) / DIGEST_MEMO)
         fingerprint = [
-            [split, str(path.relative_to(cfg.root)), _size(path)] for split in SPLITS for path in items[split]
+            [split, str(path.relative_to(cfg.root)), digests.digest(path)] for split in SPLITS for path in items[split]
         ]
+        digests.save()
         if cfg.map_root:
             fingerprint.append(["map_files", *_map_fingerprint(cfg)])
     key = data_hash(cfg, fingerprint)
@@ -89,7 +91,7 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
                     writer.add(split, scene)
             skipped = SkipReport()
         else:
-            skipped = _parse(cfg, items, writer, progress)
+            skipped = _parse(cfg, items, writer.add, progress)
         if skipped:
             log.warning("%s: %s", cfg.name, skipped.summary())
         writer.finish(extra={"source": cfg.name, "skipped": skipped.to_dict()})
@@ -118,19 +120,13 @@ def data_hash(cfg: DataConfig, fingerprint: list) -> str:
     else:
         settings.pop("synthetic")
         settings["root"] = str(Path(cfg.root).resolve())
-    code_files = SOURCE_CODE[cfg.name]
     if cfg.map_root:
         settings["map_root"] = str(Path(cfg.map_root).resolve())
-        code_files += AV1_MAP_CODE
     else:
         for key in MAP_KEYS:
             settings.pop(key)
-    package = Path(__file__).parent
-    code = hashlib.sha256()
-    for name in code_files:
-        for path in sorted((package / name).rglob("*.py")) if (package / name).is_dir() else [package / name]:
-            code.update(path.name.encode() + path.read_bytes())
-    return config_hash({"data": settings, "files": fingerprint, "code": code.hexdigest()})
+    payload = {"data": settings, "files": fingerprint, "code": code_hash(LOADER_MODULE)}
+    return config_hash(CACHE_FORMAT_VERSION, payload)
 
 
 def split_seed(seed: int, split: str) -> int:
@@ -144,7 +140,7 @@ def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
     if not root.is_dir():
         raise ConfigError(f"config key 'data.root' = {cfg.root!r} is not a directory")
     wanted = {split: getattr(cfg, f"num_{split}") for split in SPLITS}
-    folders = {split: next((root / n for n in SPLIT_FOLDERS[split] if (root / n).is_dir()), None) for split in SPLITS}
+    folders = split_folders(root)
     if any(folders.values()):
         chosen = {}
         for split, folder in folders.items():
@@ -185,15 +181,16 @@ def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
     return chosen
 
 
+def split_folders(root: Path) -> dict[str, Path | None]:
+    """The folder of each split under `root`, by the released datasets' names; None where absent."""
+    return {split: next((root / n for n in SPLIT_FOLDERS[split] if (root / n).is_dir()), None) for split in SPLITS}
+
+
 def list_items(directory: Path, source: str) -> list[Path]:
     """Sorted AV1 CSV files, or AV2 scenario directories (those holding a scenario parquet)."""
     if source == "av1":
         return sorted(directory.rglob("*.csv"))
     return sorted({path.parent for path in directory.rglob("scenario_*.parquet")})
-
-
-def _size(path: Path) -> int:
-    return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.iterdir() if p.is_file())
 
 
 def _map_fingerprint(cfg: DataConfig) -> list[list]:
@@ -233,7 +230,13 @@ def _generate(cfg: DataConfig, progress: bool) -> dict[str, list[Scene]]:
 
 
 def _load_one(
-    source: str, num_observed: int, num_future: int, map_root: str | None, map_radius: float, path: Path
+    source: str,
+    num_observed: int,
+    num_future: int,
+    map_root: str | None,
+    map_radius: float,
+    path: Path,
+    require_future: bool,
 ) -> Scene | DataError:
     """Parse one item; a DataError is returned, not raised, so the caller decides to skip or stop."""
     if source == "av1":
@@ -242,20 +245,23 @@ def _load_one(
         # imported on use: av2 is an optional extra that only this source needs
         from hybrid.data.argoverse2 import load_av2_scenario as loader
     try:
-        scene = loader(path, num_observed, num_future)
+        scene = loader(path, num_observed, num_future, require_future=require_future)
         return add_av1_map(scene, map_root, map_radius) if map_root else scene
     except DataError as error:
         return error
 
 
-def _parse(cfg: DataConfig, items: dict[str, list[Path]], writer: CacheWriter, progress: bool) -> SkipReport:
-    """Parse every item into `writer`, in file order, in `num_workers` processes; honour `skip_invalid`."""
-    jobs = [(split, path) for split in SPLITS for path in items[split]]
+def _parse(
+    cfg: DataConfig, items: dict[str, list[Path]], add: Callable[[str, Scene], None], progress: bool
+) -> SkipReport:
+    """Parse every item and `add(split, scene)` it, in file order, in `num_workers` processes; honour
+    `skip_invalid`. Each scene is handed over as it arrives, so the caller decides what stays in memory."""
+    jobs = [(split, path) for split, paths in items.items() for path in paths]
     load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future, cfg.map_root, cfg.map_radius)
     workers = cfg.num_workers if cfg.num_workers > 1 and len(jobs) > 1 else 1
     skipped = SkipReport()
     label = f"parsing {cfg.name} ({workers} worker{'s' if workers > 1 else ''})"
-    results = ordered_map(load, [path for _, path in jobs], workers)
+    results = ordered_map(load, [(path, split not in UNSCORED_SPLITS) for split, path in jobs], workers)
     bar = tqdm(results, total=len(jobs), desc=label, unit="scenario", disable=not progress)
     try:
         for (split, _), result in zip(jobs, bar, strict=True):
@@ -264,22 +270,22 @@ def _parse(cfg: DataConfig, items: dict[str, list[Path]], writer: CacheWriter, p
                     raise result
                 skipped.add(result)
             else:
-                writer.add(split, result)
+                add(split, result)
     finally:
         results.close()  # stops the workers' queued chunks when a bad file ends the parse
     return skipped
 
 
-def ordered_map(function: Callable, items: list, workers: int) -> Iterator:
-    """`map(function, items)` in `workers` processes, in order, with at most a few chunks in flight.
+def ordered_map(function: Callable, arguments: list[tuple], workers: int) -> Iterator:
+    """`itertools.starmap(function, arguments)` in `workers` processes, in order, with few chunks in flight.
 
     `ProcessPoolExecutor.map` submits every chunk at once, so results pile up while the consumer writes;
     here a chunk is submitted only when an earlier one has been consumed, which bounds the scenes in memory.
     """
     if workers <= 1:
-        yield from map(function, items)
+        yield from itertools.starmap(function, arguments)
         return
-    chunks = iter([items[i : i + CHUNK_SIZE] for i in range(0, len(items), CHUNK_SIZE)])
+    chunks = iter([arguments[i : i + CHUNK_SIZE] for i in range(0, len(arguments), CHUNK_SIZE)])
     pool = ProcessPoolExecutor(workers)
     try:
         pending = deque(
@@ -295,5 +301,34 @@ def ordered_map(function: Callable, items: list, workers: int) -> Iterator:
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _map_chunk(function: Callable, chunk: list) -> list:
-    return [function(item) for item in chunk]
+def _map_chunk(function: Callable, chunk: list[tuple]) -> list:
+    return list(itertools.starmap(function, chunk))
+
+
+def load_prediction_scenes(cfg: DataConfig, progress: bool = True) -> tuple[list[Scene], SkipReport]:
+    """Every item of the test folder when `data.root` has split folders, else every item under it.
+
+    Unlike `load_splits` this takes all of them (no `data.num_test` cap, a leaderboard file needs
+    every sequence) and caches nothing: prediction reads each file once. Files may lack the future.
+    """
+    if cfg.name == "synthetic":
+        raise ConfigError("config key 'data.name' = 'synthetic': prediction files are for data=av1 or data=av2")
+    _check_dt(cfg)
+    root = Path(cfg.root)
+    if not root.is_dir():
+        raise ConfigError(f"config key 'data.root' = {cfg.root!r} is not a directory")
+    folders = split_folders(root)
+    if any(folders.values()):
+        if folders["test"] is None:
+            raise ConfigError(
+                f"config key 'data.root' = {cfg.root!r} has split folders but no test folder {SPLIT_FOLDERS['test']}"
+            )
+        root = folders["test"]
+    items = list_items(root, cfg.name)
+    if not items:
+        raise ConfigError(f"config key 'data.root' = {cfg.root!r}: {root} holds no {cfg.name} scenarios")
+    scenes: list[Scene] = []
+    skipped = _parse(cfg, {"test": items}, lambda _, scene: scenes.append(scene), progress)
+    if skipped:
+        log.warning("%s: %s", cfg.name, skipped.summary())
+    return scenes, skipped
