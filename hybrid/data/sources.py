@@ -9,15 +9,21 @@ the config, the file list and the loader code is unchanged.
 
 Only the test split is never scored, so only there may a file hold the observed steps alone (the
 released AV1 `test_obs`); `load_prediction_scenes` reads what `hybrid.predict` predicts the same way.
+
+Argoverse files are parsed in `data.num_workers` processes, a few small chunks in flight at a time,
+and each scene goes to the cache writer as it arrives in file order, so preparing a dataset of any
+size holds about one shard per split. The splits come back as lazy `SceneShards` over the cache.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
+import itertools
 import logging
 import math
+from collections import deque
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -26,7 +32,7 @@ from tqdm.auto import tqdm
 
 from hybrid.data.argoverse1 import AV1_DT, load_av1_csv
 from hybrid.data.argoverse1_map import add_av1_map, map_fingerprint
-from hybrid.data.cache import CACHE_FORMAT_VERSION, read_cache, read_manifest, write_cache
+from hybrid.data.cache import CACHE_FORMAT_VERSION, CacheWriter, SceneShards, read_cache, read_manifest
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError, SkipReport
 from hybrid.data.scene import Scene
@@ -44,13 +50,15 @@ DIGEST_MEMO = "file_digests.json"  # in data.cache_dir: content digests of input
 MAP_KEYS = ("map_root", "map_radius")  # hashed only when data.map_root is set, so map-free keys stay as they were
 NOT_HASHED = ("cache_dir", "num_workers")  # they change where and how fast, not what
 UNSCORED_SPLITS = ("test",)  # splits whose files may lack the future (no metric reads it)
+CHUNK_SIZE = 16  # files per worker task: small, so few parsed scenes wait in flight
+CHUNKS_IN_FLIGHT = 2  # per worker: one being parsed, one queued
 
 log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass
 class LoadedData:
-    splits: dict[str, list[Scene]]  # train / val / test
+    splits: dict[str, SceneShards]  # train / val / test, read lazily from the cache
     manifest_hash: str  # the cache key: hash of the data config, the input files and the loader code
     skipped: SkipReport
     cache_dir: Path
@@ -76,15 +84,22 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
         loaded = _read_loaded(cache_dir, key)  # built by another command while this one waited
         if loaded is not None:
             return loaded
+        writer = CacheWriter(cache_dir, key, SPLITS)
         if cfg.name == "synthetic":
-            splits, skipped = _generate(cfg, progress), SkipReport()
+            for split, scenes in _generate(cfg, progress).items():
+                for scene in scenes:
+                    writer.add(split, scene)
+            skipped = SkipReport()
         else:
-            splits, skipped = _parse(cfg, items, progress)
+            skipped = _parse(cfg, items, writer.add, progress)
         if skipped:
             log.warning("%s: %s", cfg.name, skipped.summary())
-        write_cache(cache_dir, splits, key, extra={"source": cfg.name, "skipped": skipped.to_dict()})
-    log.info("cached %s scenes in %s", {s: len(v) for s, v in splits.items()}, cache_dir)
-    return LoadedData(splits, key, skipped, cache_dir)
+        writer.finish(extra={"source": cfg.name, "skipped": skipped.to_dict()})
+        log.info("cached %s scenes in %s", writer.counts, cache_dir)
+        loaded = _read_loaded(cache_dir, key)
+    if loaded is None:
+        raise RuntimeError(f"the scene cache just written to {cache_dir} does not read back")
+    return loaded
 
 
 def _read_loaded(cache_dir: Path, key: str) -> LoadedData | None:
@@ -236,32 +251,58 @@ def _load_one(
         return error
 
 
-def _parse(cfg: DataConfig, items: dict[str, list[Path]], progress: bool) -> tuple[dict[str, list[Scene]], SkipReport]:
-    """Parse every item, in `num_workers` processes when more than one; honour `skip_invalid`."""
+def _parse(
+    cfg: DataConfig, items: dict[str, list[Path]], add: Callable[[str, Scene], None], progress: bool
+) -> SkipReport:
+    """Parse every item and `add(split, scene)` it, in file order, in `num_workers` processes; honour
+    `skip_invalid`. Each scene is handed over as it arrives, so the caller decides what stays in memory."""
     jobs = [(split, path) for split, paths in items.items() for path in paths]
     load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future, cfg.map_root, cfg.map_radius)
-    splits: dict[str, list[Scene]] = {split: [] for split in SPLITS}
+    workers = cfg.num_workers if cfg.num_workers > 1 and len(jobs) > 1 else 1
     skipped = SkipReport()
-    parallel = cfg.num_workers > 1 and len(jobs) > 1
-    with ProcessPoolExecutor(cfg.num_workers) if parallel else contextlib.nullcontext() as pool:
-        paths = [path for _, path in jobs]
-        require_future = [split not in UNSCORED_SPLITS for split, _ in jobs]
-        chunk = max(1, len(jobs) // (4 * max(cfg.num_workers, 1)))
-        results = (
-            pool.map(load, paths, require_future, chunksize=chunk) if parallel else map(load, paths, require_future)
-        )
-        for (split, _), result in zip(
-            jobs, tqdm(results, total=len(jobs), desc=cfg.name, disable=not progress), strict=True
-        ):
+    label = f"parsing {cfg.name} ({workers} worker{'s' if workers > 1 else ''})"
+    results = ordered_map(load, [(path, split not in UNSCORED_SPLITS) for split, path in jobs], workers)
+    bar = tqdm(results, total=len(jobs), desc=label, unit="scenario", disable=not progress)
+    try:
+        for (split, _), result in zip(jobs, bar, strict=True):
             if isinstance(result, DataError):
                 if not cfg.skip_invalid:
-                    if parallel:
-                        pool.shutdown(wait=False, cancel_futures=True)
                     raise result
                 skipped.add(result)
             else:
-                splits[split].append(result)
-    return splits, skipped
+                add(split, result)
+    finally:
+        results.close()  # stops the workers' queued chunks when a bad file ends the parse
+    return skipped
+
+
+def ordered_map(function: Callable, arguments: list[tuple], workers: int) -> Iterator:
+    """`itertools.starmap(function, arguments)` in `workers` processes, in order, with few chunks in flight.
+
+    `ProcessPoolExecutor.map` submits every chunk at once, so results pile up while the consumer writes;
+    here a chunk is submitted only when an earlier one has been consumed, which bounds the scenes in memory.
+    """
+    if workers <= 1:
+        yield from itertools.starmap(function, arguments)
+        return
+    chunks = iter([arguments[i : i + CHUNK_SIZE] for i in range(0, len(arguments), CHUNK_SIZE)])
+    pool = ProcessPoolExecutor(workers)
+    try:
+        pending = deque(
+            pool.submit(_map_chunk, function, chunk) for chunk in itertools.islice(chunks, CHUNKS_IN_FLIGHT * workers)
+        )
+        while pending:
+            results = pending.popleft().result()
+            chunk = next(chunks, None)
+            if chunk is not None:
+                pending.append(pool.submit(_map_chunk, function, chunk))
+            yield from results
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _map_chunk(function: Callable, chunk: list[tuple]) -> list:
+    return list(itertools.starmap(function, chunk))
 
 
 def load_prediction_scenes(cfg: DataConfig, progress: bool = True) -> tuple[list[Scene], SkipReport]:
@@ -286,7 +327,8 @@ def load_prediction_scenes(cfg: DataConfig, progress: bool = True) -> tuple[list
     items = list_items(root, cfg.name)
     if not items:
         raise ConfigError(f"config key 'data.root' = {cfg.root!r}: {root} holds no {cfg.name} scenarios")
-    splits, skipped = _parse(cfg, {"test": items}, progress)
+    scenes: list[Scene] = []
+    skipped = _parse(cfg, {"test": items}, lambda _, scene: scenes.append(scene), progress)
     if skipped:
         log.warning("%s: %s", cfg.name, skipped.summary())
-    return splits["test"], skipped
+    return scenes, skipped
