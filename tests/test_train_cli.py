@@ -154,6 +154,7 @@ def test_default_command_runs_the_hybrid_stage_with_a_recording(workspace):
     assert "figures/fig4_dl_vs_hybrid.png" in {a.path for a in client.list_artifacts(hybrid.info.run_id, "figures")}
     console = result.stdout + result.stderr  # each line once, no adverts, then where to look
     assert "litlogger" not in console and "LeafSpec" not in console
-    assert console.count("Seed set to 0") == 1 and console.count("DL stage: reusing") <= 1
+    # the DL stage may come from an earlier test of this workspace; either way no line is printed twice
+    assert console.count("Seed set to 0") <= 1 and console.count("DL stage: reusing") <= 1
     assert f"parent run: {hybrid.data.tags['mlflow.parentRunId']}" in result.stdout
     assert f"-r {hybrid.info.run_id} -a rerun/rollouts.rrd" in result.stdout

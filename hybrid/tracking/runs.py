@@ -319,7 +319,7 @@ class Tracker:
             run.log_params(flatten(config))
             run.set_tags(hardware())
             if dataset is not None:
-                self.client.log_inputs(run.run_id, datasets=[dataset])
+                self._log_dataset(run.run_id, dataset)
             run.log_text(config_yaml, "config.yaml")
             run.log_text(pip_freeze(), "pip_freeze.txt")
             yield run
@@ -328,6 +328,18 @@ class Tracker:
                 self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FAILED))
             raise
         self.client.set_terminated(run.run_id, RunStatus.to_string(RunStatus.FINISHED))
+
+    def _log_dataset(self, run_id: str, dataset: DatasetInput) -> None:
+        """MLflow creates a dataset's record on its first use: two processes logging the same dataset at once
+        race on its unique key. A sqlite store takes its lock; a server is asked again after a lost race, when
+        the record exists and the run is linked to it."""
+        with store_lock(self.uri):
+            try:
+                self.client.log_inputs(run_id, datasets=[dataset])
+            except mlflow.exceptions.MlflowException as error:
+                if "UNIQUE constraint failed" not in str(error) and "IntegrityError" not in str(error):
+                    raise
+                self.client.log_inputs(run_id, datasets=[dataset])
 
     def finished_row(
         self, row: str, hash_tag: str, value: str, this_parent_only: bool = False

@@ -49,7 +49,7 @@ def wait_for_training(workspace: Path, process: subprocess.Popen, timeout: float
 def rerun_reuses_the_finished_row(workspace: Path, server: MlflowServer) -> None:
     rerun = start_train(workspace, server.uri, *DL)
     assert rerun.wait(timeout=300) == 0, (workspace / "train.log").read_text()[-3000:]
-    assert "a finished run with config hash" in (workspace / "train.log").read_text()
+    assert "a finished run with the same config exists; skipping" in (workspace / "train.log").read_text()
     rows = [run for run in experiment_runs(server.uri, "hybrid") if "row" in run.data.tags]
     assert [run.info.status for run in rows].count("FINISHED") == 1, [(r.info.run_name, r.info.status) for r in rows]
 

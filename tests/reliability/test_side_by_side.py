@@ -54,6 +54,6 @@ def test_commands_side_by_side_on_a_fresh_directory(tmp_path: Path, shared_data:
     runs = client.search_runs([e.experiment_id for e in client.search_experiments()], max_results=100)
     assert {run.info.status for run in runs} == {"FINISHED"}
     tags = [run.data.tags for run in runs]
-    rows = sorted((tag["seed"], tag["row"]) for tag in tags if tag.get("stage") == "baseline")
+    rows = sorted((tag["seed"], tag["row"]) for tag in tags if "row" in tag and tag.get("stage") == "baseline")
     assert rows == [("1", "cv"), ("1", "lane_follow"), ("2", "cv"), ("2", "lane_follow")]
-    assert [tag.get("predicted_row") for tag in tags if tag.get("stage") == "predict"] == ["cv"]
+    assert [tag.get("predicted_row") for tag in tags if "row" in tag and tag.get("stage") == "predict"] == ["cv"]
