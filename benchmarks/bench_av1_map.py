@@ -17,13 +17,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks.bench_dl import median_seconds
 from hybrid.data.argoverse1_map import add_av1_map, city_map_for, read_city_map
 from hybrid.data.config import SyntheticConfig
 from hybrid.data.geometry import points_in_drivable_area
@@ -87,16 +86,6 @@ def every_edge(points: np.ndarray, area: DrivableArea) -> np.ndarray:
     return inside
 
 
-def _median_seconds(function, repeats: int) -> float:
-    function()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
 def probe_points(scenes: list[Scene], per_scene: int, seed: int = 1) -> list[np.ndarray]:
     """Per scene, points scattered 30 m around its agents' tracks, where predictions land."""
     rng = np.random.default_rng(seed)
@@ -113,12 +102,9 @@ def area_test_figures(scenes: list[Scene], repeats: int, per_scene: int) -> dict
         np.array_equal(points_in_drivable_area(p, s.drivable_area), every_edge(p, s.drivable_area))
         for s, p in zip(scenes, points, strict=True)
     )
-    banded = _median_seconds(
-        lambda: [points_in_drivable_area(p, s.drivable_area) for s, p in zip(scenes, points, strict=True)], repeats
-    )
-    reference = _median_seconds(
-        lambda: [every_edge(p, s.drivable_area) for s, p in zip(scenes, points, strict=True)], repeats
-    )
+    pairs = list(zip(scenes, points, strict=True))
+    banded = median_seconds(lambda: [points_in_drivable_area(p, s.drivable_area) for s, p in pairs], repeats, warmup=1)
+    reference = median_seconds(lambda: [every_edge(p, s.drivable_area) for s, p in pairs], repeats, warmup=1)
     per_1000 = 1000.0 / (len(scenes) * per_scene) * 1000.0
     return {
         "edges_per_scene": float(np.mean([s.drivable_area.vertices[..., 0].size for s in scenes])),
@@ -141,8 +127,8 @@ def run(quick: bool = False) -> dict:
             read_city_map.cache_clear()
             city_map_for(directory, CITY)
 
-        parse_seconds = _median_seconds(parse, repeats)
-        attach_seconds = _median_seconds(lambda: [add_av1_map(s, directory, 50.0) for s in sequences], repeats)
+        parse_seconds = median_seconds(parse, repeats, warmup=1)
+        attach_seconds = median_seconds(lambda: [add_av1_map(s, directory, 50.0) for s in sequences], repeats, warmup=1)
         mapped = [add_av1_map(s, directory, 50.0) for s in sequences]
     return {
         "city": {"size_m": size, "lanes": num_lanes, "parse_seconds": parse_seconds},

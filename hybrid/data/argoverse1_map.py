@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -40,6 +39,7 @@ import numpy as np
 from hybrid.data.errors import DataError
 from hybrid.data.geometry import NUM_LANE_POINTS, resample_polylines
 from hybrid.data.scene import NO_LANE, DrivableArea, Lanes, Scene, TurnDirection
+from hybrid.hashing import FileDigests
 
 HALF_LANE_WIDTH = 1.9  # m, half of argoverse-api's average lane width (centerline_to_polygon)
 TURN_DIRECTIONS = {"NONE": TurnDirection.STRAIGHT, "LEFT": TurnDirection.LEFT, "RIGHT": TurnDirection.RIGHT}
@@ -51,7 +51,6 @@ MAP_FILE_PATTERNS = (
     "{city}_*_driveable_area_mat_*.npy",
     "{city}_*_npyimage_to_city_se2_*.npy",
 )
-_HASH_CHUNK = 1 << 22  # bytes read at a time when fingerprinting the (large) rasters
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,18 +108,12 @@ def city_files(map_root: Path, city: str) -> tuple[Path, Path, Path]:
     return vector_map, raster, transform
 
 
-def map_fingerprint(map_root: str | Path) -> list[list]:
-    """[name, size, sha256] of every released map file under `map_root`, for the data cache key."""
+def map_fingerprint(map_root: str | Path, digests: FileDigests) -> list[list]:
+    """[name, size, sha256] of every released map file under `map_root`, for the data cache key; `digests`
+    reads a file again only when its size or mtime changed (the rasters are large)."""
     root = Path(map_root)
     paths = sorted({path for pattern in MAP_FILE_PATTERNS for path in root.glob(pattern.format(city="*"))})
-    fingerprint = []
-    for path in paths:
-        digest = hashlib.sha256()
-        with path.open("rb") as file:
-            while chunk := file.read(_HASH_CHUNK):
-                digest.update(chunk)
-        fingerprint.append([path.name, path.stat().st_size, digest.hexdigest()])
-    return fingerprint
+    return [[path.name, path.stat().st_size, digests.digest(path)] for path in paths]
 
 
 def _only_file(directory: Path, pattern: str) -> Path:

@@ -75,9 +75,9 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
         fingerprint = [
             [split, str(path.relative_to(cfg.root)), digests.digest(path)] for split in SPLITS for path in items[split]
         ]
-        digests.save()
         if cfg.map_root:
-            fingerprint.append(["map_files", *_map_fingerprint(cfg)])
+            fingerprint.append(["map_files", *_map_fingerprint(cfg, digests)])
+        digests.save()
     key = data_hash(cfg, fingerprint)
     cache_dir = Path(cfg.cache_dir) / key
     with file_lock(cache_dir.with_name(f"{key}.lock")):  # commands started together build it once
@@ -193,11 +193,11 @@ def list_items(directory: Path, source: str) -> list[Path]:
     return sorted({path.parent for path in directory.rglob("scenario_*.parquet")})
 
 
-def _map_fingerprint(cfg: DataConfig) -> list[list]:
+def _map_fingerprint(cfg: DataConfig, digests: FileDigests) -> list[list]:
     """The map files as part of the cache key: a different map is a different dataset."""
     if not Path(cfg.map_root).is_dir():
         raise ConfigError(f"config key 'data.map_root' = {cfg.map_root!r} is not a directory")
-    fingerprint = map_fingerprint(cfg.map_root)
+    fingerprint = map_fingerprint(cfg.map_root, digests)
     if not fingerprint:
         raise ConfigError(
             f"config key 'data.map_root' = {cfg.map_root!r} holds no Argoverse 1 map files "
