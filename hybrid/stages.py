@@ -169,6 +169,7 @@ class StageRunner:
             rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts, trained")
             extra = {f"val_untrained_{k}": v for k, v in initial.items()}
             extra["val_goal_reach_rate"] = self._goal_reach(rollout.trajectories, keys)
+            extra["val_subscene_pairs_together"] = rollout.share_pairs_together
             self._evaluate(run, row, rollout.prediction(), extra)
             self._record(run, keys, rollout, dl_prediction=None)
 
@@ -185,9 +186,11 @@ class StageRunner:
             keys = self._key_positions(dl, run)
             rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts")
             prediction = rollout.prediction()
-            self._evaluate(
-                run, "hybrid", prediction, {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
-            )
+            extra = {
+                "val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys),
+                "val_subscene_pairs_together": rollout.share_pairs_together,
+            }
+            self._evaluate(run, "hybrid", prediction, extra)
             dl_prediction = dl.predict(self.val)
             self._record(run, keys, rollout, dl_prediction)
             scenes = pick_scenes(self.val, min(3, len(self.val)))

@@ -8,7 +8,7 @@ from hybrid.data.scene import Scene
 from hybrid.eval import metrics
 from hybrid.eval.baselines import agent_states, rows_by_scene
 from hybrid.eval.config import EvalConfig
-from hybrid.eval.prediction import Prediction
+from hybrid.eval.prediction import Prediction, joint_samples
 
 
 def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> dict[str, float]:
@@ -18,9 +18,13 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
     - DAC: over the predicted agents (all of them, or the focal ones only as in argoverse-api, per
       `cfg.dac_agents`) of the scenes that have a drivable area; the key is absent when no scene
       has one (absent, never a made-up 1.0).
-    - collision_rate: pooled pairs of predicted agents whose top-1 modes come closer than
-      `cfg.collision_distance` at the same step (see `metrics.collision_rate`); absent when no
-      scene has two predicted agents.
+    - collision_rate: on the joint samples (`prediction.joint_samples`: joint sample r is every
+      agent's rank-r mode, the one the RL rollout simulates together), the pooled pairs of predicted
+      agents that come closer than `cfg.collision_distance` at the same step, over every scene and
+      joint sample; absent when no scene has two predicted agents.
+    - overlap_rate: share of (focal agent, joint sample) pairs in which the focal agent's trajectory
+      comes within `cfg.collision_distance` of another predicted agent's trajectory in the same
+      joint sample at the same step (`metrics.joint_overlap_counts`).
     - feasible_rate: share of all predicted trajectories (every agent, every mode) that pass
       `metrics.kinematic_feasibility`, starting from the velocity fitted over the last
       `cfg.velocity_window` observed positions (`baselines.agent_states`): a source whose velocity
@@ -33,7 +37,7 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
     _check_prediction(prediction, scenes)
     rows_of_scene = rows_by_scene(prediction.scene_index, len(scenes))
     scored_rows, ground_truth, ground_truth_valid = [], [], []
-    compliance, top1_per_scene = [], []
+    compliance, collisions, overlaps = [], [], []
     for scene, rows in zip(scenes, rows_of_scene, strict=True):
         agents = prediction.agent_index[rows]
         _check_agents(scene, agents)
@@ -48,7 +52,11 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
         judged = scene.agents.focal[agents] if cfg.dac_agents == "focal" else np.ones(rows.size, bool)
         if scene.drivable_area is not None and judged.any():
             compliance.append(metrics.mode_compliance(trajectories[judged], scene.drivable_area))
-        top1_per_scene.append(metrics.top1_trajectories(trajectories, prediction.probabilities[rows]))
+        collision, overlap = scene_compatibility(
+            trajectories, prediction.probabilities[rows], scene.agents.focal[agents], cfg.collision_distance
+        )
+        collisions.append(collision)
+        overlaps.append(overlap)
 
     scored_rows = np.concatenate(scored_rows)
     if scored_rows.size == 0:
@@ -59,9 +67,12 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
     results = metrics.accuracy_metrics(ade, fde, prediction.probabilities[scored_rows], cfg.miss_threshold)
     if compliance:
         results["DAC"] = float(np.concatenate(compliance).mean())
-    collision_rate = metrics.collision_rate(top1_per_scene, cfg.collision_distance)
+    collision_rate = metrics.pooled_rate(collisions)
     if collision_rate is not None:
         results["collision_rate"] = collision_rate
+    overlap_rate = metrics.pooled_rate(overlaps)
+    if overlap_rate is not None:
+        results["overlap_rate"] = overlap_rate
     states = agent_states(scenes, prediction.scene_index, prediction.agent_index, cfg.velocity_window)
     feasible = metrics.kinematic_feasibility(
         prediction.trajectories,
@@ -74,6 +85,21 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
     )
     results["feasible_rate"] = float(feasible.mean())
     return results
+
+
+def scene_compatibility(
+    trajectories: np.ndarray, probabilities: np.ndarray, focal: np.ndarray, collision_distance: float
+) -> tuple[tuple[int, int], tuple[int, int]]:
+    """One scene's `(colliding, pairs)` and `(overlapping, focal samples)` counts on its joint samples.
+
+    `trajectories` [M, K, F, 2] and `probabilities` [M, K] of the scene's predicted agents, `focal` [M]:
+    the per-scene numerators and denominators that `evaluate` pools into collision_rate and overlap_rate.
+    """
+    joint = joint_samples(trajectories, probabilities)
+    return (
+        metrics.joint_collision_counts(joint, collision_distance),
+        metrics.joint_overlap_counts(joint, focal, collision_distance),
+    )
 
 
 def _check_prediction(prediction: Prediction, scenes: list[Scene]) -> None:

@@ -88,9 +88,9 @@ def colliding_pairs(positions: np.ndarray, collision_distance: float) -> tuple[i
 
 
 def collision_rate(scene_positions: list[np.ndarray], collision_distance: float) -> float | None:
-    """Pooled pair collision rate over scenes, each `[M, F, 2]` (typically every agent's top-1 mode).
+    """Pooled pair collision rate over scenes (or joint samples), each `[M, F, 2]`.
 
-    Pairs are counted over all scenes together, so a scene with many agents weighs more than one
+    Pairs are counted over all of them together, so a scene with many agents weighs more than one
     with two; scenes with fewer than two agents contribute no pairs. None when there are no pairs.
     """
     counts = np.array([colliding_pairs(p, collision_distance) for p in scene_positions], np.int64)
@@ -100,8 +100,42 @@ def collision_rate(scene_positions: list[np.ndarray], collision_distance: float)
     return float(counts[:, 0].sum() / total)
 
 
+def joint_collision_counts(joint: np.ndarray, collision_distance: float) -> tuple[int, int]:
+    """Colliding and total agent pairs `(colliding, total)` over the joint samples of one scene.
+
+    `joint` is `[M, K, F, 2]`: column r is joint sample r (`prediction.joint_samples`); the pairs of each
+    sample are counted, and the samples are pooled.
+    """
+    counts = [colliding_pairs(joint[:, r], collision_distance) for r in range(joint.shape[1])]
+    return sum(c for c, _ in counts), sum(t for _, t in counts)
+
+
+def joint_overlap_counts(joint: np.ndarray, focal: np.ndarray, collision_distance: float) -> tuple[int, int]:
+    """Joint samples in which a focal agent comes within `collision_distance` of another agent at the same step.
+
+    `joint` `[M, K, F, 2]` (column r is joint sample r), `focal` `[M]` bool. Returns `(overlapping, total)`
+    over (focal agent, joint sample) pairs; an agent alone in its scene never overlaps.
+    """
+    focal_rows = np.flatnonzero(focal)
+    if focal_rows.size == 0:
+        return 0, 0
+    num_agents, num_samples = joint.shape[:2]
+    if num_agents < 2:
+        return 0, int(focal_rows.size * num_samples)
+    gaps = np.linalg.norm(joint[focal_rows, None] - joint[None], axis=-1).min(axis=-1)  # [n_focal, M, K]
+    gaps[np.arange(focal_rows.size), focal_rows] = np.inf  # not with itself
+    overlapping = gaps.min(axis=1) < collision_distance  # [n_focal, K]
+    return int(overlapping.sum()), int(overlapping.size)
+
+
+def pooled_rate(counts: list[tuple[int, int]]) -> float | None:
+    """Sum of numerators over sum of denominators; None when the denominators sum to zero."""
+    total = sum(t for _, t in counts)
+    return None if total == 0 else float(sum(c for c, _ in counts) / total)
+
+
 def top1_trajectories(trajectories: np.ndarray, probabilities: np.ndarray) -> np.ndarray:
-    """The highest-probability mode of each agent: `[N, K, F, 2]`, `[N, K]` -> `[N, F, 2]`."""
+    """The highest-probability mode of each agent: `[N, K, F, 2]`, `[N, K]` -> `[N, F, 2]` (joint sample 1)."""
     best = probabilities.argmax(axis=1)
     return trajectories[np.arange(trajectories.shape[0]), best]
 

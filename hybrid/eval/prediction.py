@@ -75,6 +75,37 @@ class KeyPositions:
 _KEY_POSITION_FIELDS = ("raw", "calibrated", "probabilities", "scene_index", "agent_index", "steps")
 
 
+def joint_mode_order(probabilities: np.ndarray) -> np.ndarray:
+    """[N, K] mode of each agent in joint sample r: its rank-r mode by probability.
+
+    Joint sample 1 holds every agent's most likely mode, joint sample 2 every agent's second most likely, and
+    so on (ties keep the lower mode index first). The RL rollout simulates joint sample r with every agent
+    heading for its rank-r key positions, and `evaluate` scores scene compatibility on the same samples, so a
+    predictor's modes are paired across agents the same way everywhere.
+    """
+    return np.argsort(-np.asarray(probabilities), axis=1, kind="stable")
+
+
+def joint_samples(trajectories: np.ndarray, probabilities: np.ndarray) -> np.ndarray:
+    """Trajectories `[N, K, F, 2]` reordered into joint samples: column r is each agent's rank-r mode."""
+    order = joint_mode_order(probabilities)
+    return np.take_along_axis(trajectories, order[:, :, None, None], axis=1)
+
+
+def joint_probabilities(probabilities: np.ndarray, focal: np.ndarray) -> np.ndarray:
+    """[K] probability of each joint sample of one scene: the focal agent's probability of its rank-r mode.
+
+    `probabilities` [M, K] of the scene's predicted agents, `focal` [M] bool. The focal agent is the one the
+    benchmarks score (AV2's worlds carry its probability); with several focal agents, the first one's; with
+    none, the normalised product of every agent's rank-r probabilities.
+    """
+    ranked = np.take_along_axis(probabilities, joint_mode_order(probabilities), axis=1)
+    if focal.any():
+        return ranked[int(np.flatnonzero(focal)[0])].astype(np.float64)
+    product = np.prod(ranked.astype(np.float64), axis=0)
+    return product / max(float(product.sum()), 1e-300)
+
+
 def prediction_targets(scene: Scene) -> np.ndarray:
     """Indices of the agents every predictor must predict: those observed at the current step."""
     return np.flatnonzero(scene.agents.valid[:, scene.current_step])

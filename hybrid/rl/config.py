@@ -46,9 +46,13 @@ class EnvConfig:
     max_steer_increment: float = 0.1  # rad per step
     max_speed: float = 30.0  # m/s
     max_speed_increment: float = 0.6  # m/s per step
-    max_agents: int = 8  # agents per simulated group (sub-scenes are merged up to this size)
+    max_agents: int = 8  # agent slots of the observation (a larger group shows each agent its nearest mates)
+    # agents per simulated group: sub-scenes are merged up to this size (README "Deviations": 8, the observation's
+    # size, split 54% of the paper's sub-scene member pairs over groups that never see each other)
+    max_group_agents: int = 64
     points_per_lane: int = 8  # lane nodes kept per lane (evenly resampled from the scene's P points)
-    max_lanes: int = 8  # lanes per group observation (nearest lanes first)
+    max_lanes: int = 8  # lanes per agent observation (nearest to the agent's start and key positions first)
+    max_group_lanes: int = 64  # lanes kept per simulated group (nearest to its members first): kerbs and observations
     position_scale: float = 30.0  # m, divides every position in the observation
 
     def __post_init__(self) -> None:
@@ -58,8 +62,10 @@ class EnvConfig:
         check_range("env.max_speed", self.max_speed, 0.1, 100.0)
         check_range("env.max_speed_increment", self.max_speed_increment, 1e-3, self.max_speed)
         check_range("env.max_agents", self.max_agents, 1, 256)
+        check_range("env.max_group_agents", self.max_group_agents, self.max_agents, 1024)
         check_range("env.points_per_lane", self.points_per_lane, 2, 256)
         check_range("env.max_lanes", self.max_lanes, 1, 1024)
+        check_range("env.max_group_lanes", self.max_group_lanes, self.max_lanes, 4096)
         check_range("env.position_scale", self.position_scale, 1.0, 1000.0)
 
 

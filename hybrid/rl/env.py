@@ -17,6 +17,13 @@ Observation (gymnasium Dict, everything in the agent's frame and divided by fixe
               (one flag per lane: a lane's nodes are all real or all padding);
   agents      the other agents of the group (x, y, cos Δθ, sin Δθ, Δvx, Δvy), + agents_mask.
 Padded entries are zero and masked.
+
+A group may hold more agents than the observation's `env.max_agents` slots and more lanes than its
+`env.max_lanes` (`env.max_group_agents`, `env.max_group_lanes`): each agent then observes, at every step,
+its `max_agents` nearest group mates (in member order), and the `max_lanes` group lanes nearest its own
+start and key positions (chosen once per episode). The collision term and the group mean of the reward
+cover every member of the group and every road boundary of its lanes. A group within both sizes is
+observed exactly as before: every mate in its member slot, every lane in the group's order.
 """
 
 from __future__ import annotations
@@ -178,11 +185,13 @@ class SubSceneVecEnv(VecEnv):
         total = int(pool.num_agents.sum())
         if not shuffle and num_envs != total:
             raise ValueError(f"an in-order env needs num_envs = {total} (the pool's agents), got {num_envs}")
-        if pool.key_positions.shape[1] != env_cfg.max_agents or pool.node_position.shape[1:3] != (
-            env_cfg.max_lanes,
+        if pool.key_positions.shape[1] != env_cfg.max_group_agents or pool.node_position.shape[1:3] != (
+            env_cfg.max_group_lanes,
             env_cfg.points_per_lane,
         ):
-            raise ValueError("the pool was built with another env config (max_agents, max_lanes or points_per_lane)")
+            raise ValueError(
+                "the pool was built with another env config (max_group_agents, max_group_lanes or points_per_lane)"
+            )
         self.pool, self.env_cfg, self.reward_cfg, self.dt, self.shuffle = pool, env_cfg, reward_cfg, dt, shuffle
         self.key_steps = np.asarray(key_steps, np.int64)
         self.horizon = int(self.key_steps.max())
@@ -212,20 +221,21 @@ class SubSceneVecEnv(VecEnv):
         self.slot_member = np.arange(num_slots) - np.repeat(start, count)  # [S] member index in its group
         self.slot_pool = order[self.slot_group]  # [S] pool record of each slot
         self.num_groups = len(order)
-        group_slots = np.full((self.num_groups, self.env_cfg.max_agents), -1)
+        group_slots = np.full((self.num_groups, self.pool.key_positions.shape[1]), -1)
         group_slots[self.slot_group, self.slot_member] = np.arange(num_slots)
-        neighbors = group_slots[self.slot_group]  # [S, A]
-        self.neighbor_valid = (neighbors >= 0) & (neighbors != np.arange(num_slots)[:, None])
-        self.neighbors = np.maximum(neighbors, 0)
+        mates = group_slots[self.slot_group]  # [S, A_group] slot of every member of the slot's group
+        self.mate_valid = (mates >= 0) & (mates != np.arange(num_slots)[:, None])
+        self.mates = np.maximum(mates, 0)
 
         pool, record, member = self.pool, self.slot_pool, self.slot_member
         self.keys = pool.key_positions[record, member]  # [S, n_key, 2]
         self.reference = pool.reference[record]
-        self.node_position = pool.node_position[record]
-        self.node_direction = pool.node_direction[record]
-        self.node_offset = pool.node_offset[record]
-        self.lane_passable = pool.lane_passable[record]
-        self.lane_valid = pool.lane_valid[record]
+        lanes = self._observed_lanes(pool.start_position[record, member])  # [S, Lm] lane of each observed slot
+        self.node_position = pool.node_position[record[:, None], lanes]
+        self.node_direction = pool.node_direction[record[:, None], lanes]
+        self.node_offset = pool.node_offset[record[:, None], lanes]
+        self.lane_passable = pool.lane_passable[record[:, None], lanes]
+        self.lane_valid = pool.lane_valid[record[:, None], lanes]
         self.boundary_start = pool.boundary_start[record]
         self.boundary_end = pool.boundary_end[record]
         self.boundary_valid = pool.boundary_valid[record]
@@ -245,6 +255,36 @@ class SubSceneVecEnv(VecEnv):
         self.episode_return = np.zeros(num_slots, np.float64)
         self.episode_start = time.perf_counter()
 
+    def _observed_lanes(self, start: np.ndarray) -> np.ndarray:
+        """[S, max_lanes] group lanes each slot observes: all of them in order when the group has no more
+        lanes than the observation, else the `max_lanes` nearest the slot's start and key positions."""
+        pool, record, count = self.pool, self.slot_pool, self.env_cfg.max_lanes
+        width = pool.node_position.shape[1]
+        if width == count:  # the env checks that the pool holds at least max_lanes lanes
+            return np.broadcast_to(np.arange(count), (len(record), count))
+        nodes = pool.node_position[record]  # [S, Lg, P, 2]
+        nearness = np.full(nodes.shape[:2], np.inf, np.float32)
+        for anchor in np.concatenate([start[:, None], self.keys], axis=1).transpose(1, 0, 2):  # [S, 2] each
+            gap = np.linalg.norm(nodes - anchor[:, None, None], axis=-1).min(axis=-1)
+            nearness = np.minimum(nearness, gap)
+        nearness = np.where(pool.lane_valid[record], nearness, np.inf)
+        return np.sort(np.argsort(nearness, axis=1, kind="stable")[:, :count], axis=1)
+
+    def _observed_mates(self) -> tuple[np.ndarray, np.ndarray]:
+        """[S, max_agents] slots of the mates each slot observes and their validity: every member slot when
+        the group fits the observation, else the `max_agents` nearest mates now, in member order."""
+        count = self.env_cfg.max_agents
+        width = self.mates.shape[1]
+        if width <= count:
+            pad = count - width
+            return np.pad(self.mates, ((0, 0), (0, pad))), np.pad(self.mate_valid, ((0, 0), (0, pad)))
+        position = self.state.position
+        gap = np.linalg.norm(position[self.mates] - position[:, None], axis=-1)
+        gap = np.where(self.mate_valid, gap, np.inf)
+        nearest = np.sort(np.argpartition(gap, count - 1, axis=1)[:, :count], axis=1)
+        valid = np.take_along_axis(self.mate_valid, nearest, axis=1)
+        return np.take_along_axis(self.mates, nearest, axis=1), valid
+
     # --- observation and reward -----------------------------------------------------------------
 
     def _observe(self) -> dict[str, np.ndarray]:
@@ -263,12 +303,13 @@ class SubSceneVecEnv(VecEnv):
             self.lane_valid,
             cfg,
         )
+        neighbors, neighbor_valid = self._observed_mates()
         agents = agent_features(
             state,
-            state.position[self.neighbors],
-            state.heading[self.neighbors],
-            state.velocity[self.neighbors],
-            self.neighbor_valid,
+            state.position[neighbors],
+            state.heading[neighbors],
+            state.velocity[neighbors],
+            neighbor_valid,
             cfg,
         )
         return {
@@ -276,7 +317,7 @@ class SubSceneVecEnv(VecEnv):
             "lanes": lanes,
             "lanes_mask": self.lane_valid.astype(np.float32),
             "agents": agents,
-            "agents_mask": self.neighbor_valid.astype(np.float32),
+            "agents_mask": neighbor_valid.astype(np.float32),
         }
 
     def _reward_terms(self) -> np.ndarray:
@@ -286,7 +327,7 @@ class SubSceneVecEnv(VecEnv):
             state.position, self.goal_centre[:, self.t - 1], self.is_key_step[self.t - 1], self.reward_cfg
         )
         smooth = rewards.smooth_reward(state.accel, state.angle_increment, self.reward_cfg)
-        to_agents = rewards.min_distance_to_points(state.position, state.position[self.neighbors], self.neighbor_valid)
+        to_agents = rewards.min_distance_to_points(state.position, state.position[self.mates], self.mate_valid)
         to_road = rewards.min_distance_to_segments(
             state.position, self.boundary_start, self.boundary_end, self.boundary_valid
         )

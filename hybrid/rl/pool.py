@@ -1,9 +1,10 @@
 """Episodes the env simulates: one padded record per simulated group, built once from scenes + key positions.
 
 Each group (see `subscene.partition`) becomes fixed-size arrays: the members' start states and key
-positions, the lane nodes of its sub-scene lanes (nearest lanes first, `env.points_per_lane` nodes
-each, at most `env.max_lanes` lanes), the traffic-light state of each lane over the episode, and the
-road-boundary segments used for the collision term. The road boundary is a lane's left (right)
+positions (at most `env.max_group_agents` members), the lane nodes of its sub-scene lanes (nearest lanes
+first, `env.points_per_lane` nodes each, at most `env.max_group_lanes` lanes; each agent observes the
+`env.max_lanes` of them nearest its own start and key positions), the traffic-light state of each lane
+over the episode, and the road-boundary segments used for the collision term. The road boundary is a lane's left (right)
 boundary where it has no left (right) neighbour, intersection lanes excluded (their boundaries
 cross other lanes and are not kerbs); map-free groups have none.
 """
@@ -15,9 +16,9 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from hybrid.data.scene import NO_LANE, Scene, TrafficLight
-from hybrid.eval.prediction import KeyPositions
+from hybrid.eval.prediction import KeyPositions, joint_mode_order
 from hybrid.rl.config import EnvConfig, RLConfig
-from hybrid.rl.subscene import divide, partition
+from hybrid.rl.subscene import divide, pairs_together, partition
 from hybrid.rl.vehicle import wrap_angle
 
 _PASSABLE = np.zeros(len(TrafficLight), np.float32)  # passable state of a lane node, by TrafficLight value
@@ -26,7 +27,7 @@ _PASSABLE[[TrafficLight.NONE, TrafficLight.GREEN, TrafficLight.YELLOW]] = (1.0, 
 
 @dataclass(frozen=True)
 class EpisodePool:
-    """`G` groups padded to `A` agents, `Lm` lanes of `P` nodes and `B` boundary segments; horizon `H` steps."""
+    """`G` groups padded to `A` = `env.max_group_agents` agents, `Lm` lanes of `P` nodes and `B` boundary segments; horizon `H` steps."""
 
     num_agents: np.ndarray  # [G] int64
     start_position: np.ndarray  # [G, A, 2]
@@ -44,11 +45,21 @@ class EpisodePool:
     boundary_end: np.ndarray  # [G, B, 2]
     boundary_valid: np.ndarray  # [G, B] bool
     scene_index: np.ndarray  # [G] int64
-    mode: np.ndarray  # [G] int64, key-position mode the group was built from
+    rank: np.ndarray  # [G] int64, joint sample the group was built from (every member's rank-r mode)
     rows: np.ndarray  # [G, A] int64, KeyPositions row of each member (-1 padding)
+    # sub-scene member pairs of the (scene, joint sample) kept in one group, and all of them: set on the
+    # first group of each (scene, joint sample), zero on the others, so that sums over the pool count each once
+    pairs_together: np.ndarray  # [G] int64
+    pairs_total: np.ndarray  # [G] int64
 
     def __len__(self) -> int:
         return int(self.num_agents.shape[0])
+
+    @property
+    def share_pairs_together(self) -> float:
+        """Share of the paper's sub-scene member pairs simulated in the same group (1.0 when there are none)."""
+        total = int(self.pairs_total.sum())
+        return 1.0 if total == 0 else float(self.pairs_together.sum() / total)
 
 
 def build_pool(
@@ -56,14 +67,20 @@ def build_pool(
     key_positions: KeyPositions,
     env_cfg: EnvConfig,
     rl_cfg: RLConfig,
-    modes: list[int] | None = None,
+    ranks: list[int] | None = None,
 ) -> EpisodePool:
-    """Divide every scene into groups for each key-position mode in `modes` (default: all) and pad them."""
+    """Divide every scene into groups for each joint sample in `ranks` (default: all) and pad them.
+
+    Joint sample r puts every agent on its rank-r key-position mode by probability (`joint_mode_order`):
+    the agents simulated together in one episode follow modes of the same rank, the pairing that
+    `evaluate` scores scene compatibility on.
+    """
     steps = np.asarray(key_positions.steps, np.int64)
     if list(steps) != list(rl_cfg.key_steps):
         raise ValueError(f"key positions have steps {steps.tolist()} but rl.key_steps = {rl_cfg.key_steps}")
     horizon = int(steps.max())
-    modes = list(range(key_positions.calibrated.shape[1])) if modes is None else modes
+    ranks = list(range(key_positions.calibrated.shape[1])) if ranks is None else ranks
+    order = joint_mode_order(key_positions.probabilities)  # [N, K] mode of each row at each rank
     records = []
     for scene_index, scene in enumerate(scenes):
         if horizon > scene.num_future:
@@ -72,15 +89,17 @@ def build_pool(
         if len(rows) == 0:
             continue
         agents = key_positions.agent_index[rows]
-        for mode in modes:
-            keys = key_positions.calibrated[rows, mode]
+        for rank in ranks:
+            keys = key_positions.calibrated[rows, order[rows, rank]]
             subscenes = divide(scene, agents, keys, rl_cfg)
-            for group in partition(subscenes, keys, env_cfg.max_agents):
-                records.append(
+            groups = partition(subscenes, keys, env_cfg.max_group_agents)
+            together, total = pairs_together(subscenes, groups)
+            for index, group in enumerate(groups):
+                record = (
                     _group_record(
                         scene,
                         scene_index,
-                        mode,
+                        rank,
                         rows[group.rows],
                         agents[group.rows],
                         keys[group.rows],
@@ -89,6 +108,9 @@ def build_pool(
                         env_cfg,
                     )
                 )
+                record["pairs_together"] = np.int64(together if index == 0 else 0)
+                record["pairs_total"] = np.int64(total if index == 0 else 0)
+                records.append(record)
     if not records:
         raise ValueError("no agents to simulate: the key positions name no agent of these scenes")
     return EpisodePool(**{f.name: np.stack([r[f.name] for r in records]) for f in fields(EpisodePool)})
@@ -106,7 +128,7 @@ def _yaw_rate(scene: Scene, agents: np.ndarray) -> np.ndarray:
 def _group_record(
     scene: Scene,
     scene_index: int,
-    mode: int,
+    rank: int,
     rows: np.ndarray,
     agents: np.ndarray,
     keys: np.ndarray,
@@ -114,8 +136,8 @@ def _group_record(
     horizon: int,
     cfg: EnvConfig,
 ) -> dict[str, np.ndarray]:
-    max_agents, points = cfg.max_agents, cfg.points_per_lane
-    max_lanes = cfg.max_lanes
+    max_agents, points = cfg.max_group_agents, cfg.points_per_lane
+    max_lanes = cfg.max_group_lanes
     count = len(agents)
     current = scene.current_step
     position = scene.agents.position[agents, current]
@@ -135,7 +157,7 @@ def _group_record(
         "key_positions": pad_agents(keys.astype(np.float32)),
         "reference": np.array([position[0, 0], position[0, 1], heading[0]], np.float32),
         "scene_index": np.int64(scene_index),
-        "mode": np.int64(mode),
+        "rank": np.int64(rank),
         "rows": pad_agents(rows.astype(np.int64), -1),
     }
     resample = np.linspace(0, scene.lanes.centerline.shape[1] - 1, points).round().astype(np.int64)

@@ -1,7 +1,9 @@
-"""Deterministic policy rollouts: one simulation per key-position mode gives K trajectories per agent.
+"""Deterministic policy rollouts: one simulation per joint sample gives K trajectories per agent.
 
-For mode k every agent of a scene heads for its mode-k key positions, and the agents of a group are
-simulated together (so the modes are joint over a group). Beyond the last key step, trajectories are
+In joint sample r every agent of a scene heads for its rank-r key positions by probability
+(`joint_mode_order`), and the agents of a group are simulated together, so joint sample r is the scene
+future that `evaluate` scores for collisions and overlaps. Each trajectory is returned under its own mode
+index, row-aligned with the key positions. Beyond the last key step, trajectories are
 continued at the final velocity up to the scene's `num_future` steps.
 """
 
@@ -18,7 +20,7 @@ from stable_baselines3.common.policies import BasePolicy, MultiInputActorCriticP
 from tqdm.auto import tqdm
 
 from hybrid.data.scene import Scene
-from hybrid.eval.prediction import KeyPositions, Prediction
+from hybrid.eval.prediction import KeyPositions, Prediction, joint_mode_order
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
 from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv, action_space, observation_space
 from hybrid.rl.policy import policy_kwargs
@@ -39,6 +41,7 @@ class RolloutResult:
     probabilities: np.ndarray  # [N, K]
     scene_index: np.ndarray  # [N]
     agent_index: np.ndarray  # [N]
+    share_pairs_together: float  # of the paper's sub-scene member pairs, the share simulated in one group
 
     reward_names: ClassVar[tuple[str, ...]] = REWARD_TERMS
 
@@ -118,16 +121,19 @@ class RLPredictor:
         terms = np.zeros((count, num_modes, horizon, len(REWARD_TERMS)), np.float32)
         velocity = np.zeros((count, num_modes, 2), np.float32)
         group = np.full((count, num_modes), -1, np.int64)
-        next_group = 0
+        next_group, together, pairs = 0, 0, 0
+        order = joint_mode_order(key_positions.probabilities)
         bar = tqdm(total=num_modes * horizon, desc=label, unit="step", disable=label is None)
-        for mode in range(num_modes):
-            pool = build_pool(scenes, key_positions, self.env_cfg, self.rl_cfg, modes=[mode])
+        for rank in range(num_modes):
+            pool = build_pool(scenes, key_positions, self.env_cfg, self.rl_cfg, ranks=[rank])
+            together, pairs = together + int(pool.pairs_together.sum()), pairs + int(pool.pairs_total.sum())
             num_slots = int(pool.num_agents.sum())
             env = SubSceneVecEnv(
                 pool, self.env_cfg, self.reward_cfg, self.rl_cfg.key_steps, dt, num_slots, seed=0, shuffle=False
             )
             observation = env.reset()
             rows = pool.rows[env.slot_pool, env.slot_member]
+            mode = order[rows, rank]  # each row's rank-r mode
             group[rows, mode] = next_group + env.slot_group
             next_group += env.num_groups
             for step in range(horizon):
@@ -150,4 +156,5 @@ class RLPredictor:
             probabilities=key_positions.probabilities,
             scene_index=key_positions.scene_index,
             agent_index=key_positions.agent_index,
+            share_pairs_together=1.0 if pairs == 0 else together / pairs,
         )

@@ -11,8 +11,10 @@ Without lanes (map-free scenes) a sub-scene is made of the agents of rule 2 alon
 
 Simulation needs every agent in exactly one group. `partition` merges sub-scenes with union-find:
 the pairs (target, member) are taken closest first (distance between key positions), and two groups
-are merged only if the result has at most `max_agents` agents; a group's lanes are the union of its
-members' sub-scene lanes.
+are merged only if the result has at most `max_agents` agents (`env.max_group_agents`); a group's lanes
+are the union of its members' sub-scene lanes. `pairs_together` counts how many of the sub-scene member
+pairs a partition keeps in one group: a pair split over two groups neither sees each other nor enters
+each other's collision term or group mean.
 """
 
 from __future__ import annotations
@@ -144,6 +146,20 @@ def key_distance(key_positions: np.ndarray) -> np.ndarray:
     return np.linalg.norm(difference, axis=-1).min(axis=-1)
 
 
+def member_pairs(subscenes: SubScenes) -> tuple[np.ndarray, np.ndarray]:
+    """The unordered sub-scene member pairs (i < j: j in the sub-scene of i, or i in that of j)."""
+    return np.nonzero(np.triu(subscenes.members | subscenes.members.T, k=1))
+
+
+def pairs_together(subscenes: SubScenes, groups: list[Group]) -> tuple[int, int]:
+    """`(together, total)`: sub-scene member pairs that `groups` simulate in the same group, of all pairs."""
+    group_of = np.full(subscenes.members.shape[0], -1, np.int64)
+    for index, group in enumerate(groups):
+        group_of[group.rows] = index
+    first, second = member_pairs(subscenes)
+    return int((group_of[first] == group_of[second]).sum()), int(first.size)
+
+
 def partition(subscenes: SubScenes, key_positions: np.ndarray, max_agents: int) -> list[Group]:
     """Every agent in exactly one group: union-find over sub-scene memberships, closest pairs first, capped."""
     count = subscenes.members.shape[0]
@@ -156,8 +172,7 @@ def partition(subscenes: SubScenes, key_positions: np.ndarray, max_agents: int) 
             node = parent[node]
         return node
 
-    linked = np.triu(subscenes.members | subscenes.members.T, k=1)
-    first, second = np.nonzero(linked)
+    first, second = member_pairs(subscenes)
     order = np.argsort(key_distance(key_positions)[first, second], kind="stable")
     for i, j in zip(first[order].tolist(), second[order].tolist(), strict=True):
         root_i, root_j = find(i), find(j)

@@ -9,7 +9,7 @@ from hybrid.validation import ConfigError
 from tests.eval.scenes import make_scene, square_area, straight_tracks
 
 NUM_OBSERVED, NUM_FUTURE, DT = 20, 30, 0.1
-ALL_KEYS = ["minADE", "minFDE", "MR", "brier_minFDE", "DAC", "collision_rate", "feasible_rate"]
+ALL_KEYS = ["minADE", "minFDE", "MR", "brier_minFDE", "DAC", "collision_rate", "overlap_rate", "feasible_rate"]
 
 
 def three_agent_tracks() -> np.ndarray:
@@ -34,7 +34,7 @@ def test_an_exact_single_mode_predictor_scores_zero_error_and_full_compliance():
     )
     results = evaluate(ConstantVelocityPredictor(num_modes=1).predict([scene]), [scene], EvalConfig())
     assert list(results) == ALL_KEYS
-    for name in ("minADE", "minFDE", "MR", "brier_minFDE", "collision_rate"):
+    for name in ("minADE", "minFDE", "MR", "brier_minFDE", "collision_rate", "overlap_rate"):
         assert results[name] == pytest.approx(0.0, abs=1e-4), name
     assert results["DAC"] == 1.0
     assert results["feasible_rate"] == 1.0
@@ -67,17 +67,35 @@ def test_dac_is_computed_over_the_scenes_that_have_a_map_only():
     assert "DAC" not in evaluate(LaneFollowingPredictor().predict([map_free]), [map_free], EvalConfig())
 
 
-def test_collisions_pool_the_pairs_of_top1_predictions():
+def test_collisions_and_overlaps_are_scored_on_joint_samples_by_probability_rank():
     tracks = three_agent_tracks()
     scene = make_scene(tracks, NUM_OBSERVED, DT, focal=[True, False, False])
-    trajectories = np.repeat(tracks[:, None, NUM_OBSERVED:], 2, axis=1)
-    trajectories[1, 0] = trajectories[0, 0] + [0.0, 0.5]  # agent 1's most likely mode shadows agent 0
-    trajectories[1, 1] = trajectories[0, 0] + [0.0, 0.2]
-    prediction = prediction_from(trajectories, [0, 0, 0], [0, 1, 2])
-    probabilities = np.array([[0.5, 0.5], [0.9, 0.1], [0.5, 0.5]], np.float32)
-    prediction = Prediction(trajectories, probabilities, prediction.scene_index, prediction.agent_index)
-    assert evaluate(prediction, [scene], EvalConfig())["collision_rate"] == pytest.approx(1 / 3)
-    assert evaluate(prediction, [scene], EvalConfig(collision_distance=0.3))["collision_rate"] == 0.0
+    exact = tracks[:, NUM_OBSERVED:]
+    trajectories = np.repeat(exact[:, None], 2, axis=1)
+    # agent 0 (focal): mode 0 exact (p 0.3), mode 1 shifted 5 m north (p 0.7): its rank-1 mode is mode 1
+    trajectories[0, 1] = exact[0] + [0.0, 5.0]
+    # agent 1 (10 m north of 0): mode 0 (p 0.6) 4.5 m south of its track, 0.5 m from agent 0's mode 1;
+    # mode 1 (p 0.4) 9.8 m south, 0.2 m from agent 0's mode 0
+    trajectories[1, 0] = exact[1] + [0.0, -4.5]
+    trajectories[1, 1] = exact[1] + [0.0, -9.8]
+    trajectories[..., 0] = exact[0, None, :, 0]  # every agent level with agent 0 at every step
+    trajectories[2] = exact[2, None] + np.array([0.0, -50.0])  # agent 2 far away in both modes
+    probabilities = np.array([[0.3, 0.7], [0.6, 0.4], [0.5, 0.5]], np.float32)
+    prediction = Prediction(trajectories.astype(np.float32), probabilities, np.zeros(3, np.int64), np.arange(3))
+    # joint sample 1: agent 0 mode 1 with agent 1 mode 0 (0.5 m apart); joint sample 2: mode 0 with mode 1 (0.2 m)
+    results = evaluate(prediction, [scene], EvalConfig())
+    assert results["collision_rate"] == pytest.approx(2 / 6)  # one colliding pair of three, in each sample
+    assert results["overlap_rate"] == pytest.approx(1.0)  # the focal agent overlaps in both samples
+    tight = evaluate(prediction, [scene], EvalConfig(collision_distance=0.3))
+    assert tight["collision_rate"] == pytest.approx(1 / 6) and tight["overlap_rate"] == pytest.approx(0.5)
+    # with uniform probabilities the samples pair modes by index (5.5 m and 4.8 m apart): nothing overlaps
+    by_index = Prediction(prediction.trajectories, np.full((3, 2), 0.5, np.float32), *prediction_rows(3))
+    uniform = evaluate(by_index, [scene], EvalConfig())
+    assert uniform["overlap_rate"] == 0.0 and uniform["collision_rate"] == 0.0
+
+
+def prediction_rows(count: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.zeros(count, np.int64), np.arange(count, dtype=np.int64)
 
 
 def test_bad_predictions_are_refused_with_a_reason():

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from hybrid.eval import metrics
+from hybrid.eval.prediction import joint_mode_order, joint_probabilities, joint_samples
 from tests.eval.scenes import square_area
 
 
@@ -111,6 +112,41 @@ def test_top1_takes_the_most_probable_mode():
     probabilities = np.array([[0.2, 0.5, 0.3], [0.6, 0.1, 0.3]])
     top1 = metrics.top1_trajectories(trajectories, probabilities)
     np.testing.assert_array_equal(top1, trajectories[[0, 1], [1, 0]])
+
+
+def test_joint_samples_take_each_agents_modes_in_probability_rank():
+    trajectories = np.arange(3 * 3 * 1 * 2, dtype=np.float64).reshape(3, 3, 1, 2)
+    probabilities = np.array([[0.2, 0.5, 0.3], [0.6, 0.1, 0.3], [0.4, 0.2, 0.4]])
+    order = joint_mode_order(probabilities)
+    np.testing.assert_array_equal(order, [[1, 2, 0], [0, 2, 1], [0, 2, 1]])  # a tie keeps the lower mode first
+    joint = joint_samples(trajectories, probabilities)
+    np.testing.assert_array_equal(joint[:, 0], metrics.top1_trajectories(trajectories, probabilities))
+    np.testing.assert_array_equal(joint[0], trajectories[0, [1, 2, 0]])
+    # one probability per joint sample: the focal agent's rank-r probability, else the normalised product
+    np.testing.assert_allclose(joint_probabilities(probabilities, np.array([False, True, False])), [0.6, 0.3, 0.1])
+    product = np.array([0.5 * 0.6 * 0.4, 0.3 * 0.3 * 0.4, 0.2 * 0.1 * 0.2])
+    np.testing.assert_allclose(joint_probabilities(probabilities, np.zeros(3, bool)), product / product.sum())
+
+
+def test_overlap_counts_joint_samples_where_the_focal_agent_meets_another_agent():
+    time = np.arange(11, dtype=np.float64)
+    focal = np.stack([time, np.zeros(11)], axis=-1)
+    beside = np.stack([time, np.full(11, 0.6)], axis=-1)  # 0.6 m to its left at every step
+    behind = np.stack([time - 3.0, np.zeros(11)], axis=-1)  # on its path, 3 m behind: no overlap
+    # agent order [other, focal, other]; sample 0: the focal meets `beside`; sample 1: only `behind` is near
+    joint = np.stack(
+        [np.stack([beside, behind]), np.stack([focal, focal]), np.stack([behind + [0.0, 30.0]] * 2)]
+    )  # [M=3, K=2, F, 2]
+    is_focal = np.array([False, True, False])
+    assert metrics.joint_overlap_counts(joint, is_focal, 1.0) == (1, 2)
+    assert metrics.joint_overlap_counts(joint, is_focal, 0.5) == (0, 2)
+    assert metrics.joint_overlap_counts(joint, is_focal, 3.5) == (2, 2)
+    assert metrics.joint_overlap_counts(joint[1:2], is_focal[1:2], 10.0) == (0, 2)  # alone: never overlaps
+    assert metrics.joint_overlap_counts(joint, np.zeros(3, bool), 1.0) == (0, 0)
+    # collisions pool the pairs of every joint sample: sample 0 has (beside, focal), sample 1 (behind, focal) at 3.5 m
+    assert metrics.joint_collision_counts(joint, 1.0) == (1, 6)
+    assert metrics.joint_collision_counts(joint, 3.5) == (2, 6)
+    assert metrics.pooled_rate([(1, 6), (0, 2)]) == pytest.approx(1 / 8) and metrics.pooled_rate([(0, 0)]) is None
 
 
 def circle_track(radius: float, speed: float, num_future: int, dt: float) -> np.ndarray:
