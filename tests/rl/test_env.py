@@ -139,3 +139,23 @@ def test_both_vehicle_models_track_the_true_future_with_zero_action(kinematics):
     for _ in range(10):
         env.step(np.zeros((1, 2), np.float32))
     np.testing.assert_allclose(env.last_positions[0], [20.0, 0.0], atol=1e-3)
+
+
+def test_a_group_larger_than_the_observation_shows_each_agent_its_nearest_mates():
+    # five agents in a row on lane 0, 2 m apart: one group; the observation holds two mates
+    start = np.array([[10.0, 0.0], [12.0, 0.0], [14.0, 0.0], [16.0, 0.0], [18.0, 0.0]])
+    scene = make_scene(start, np.tile([[8.0, 0.0]], (5, 1)), road_lanes())
+    env_cfg = EnvConfig(max_agents=2, max_lanes=1)
+    env = _env([scene], env_cfg=env_cfg)
+    assert len(env.pool) == 1 and env.pool.num_agents[0] == 5
+    observation = env.reset()
+    assert observation["agents"].shape[1:] == (2, 6) and observation["lanes"].shape[1] == 1
+    rows = env.pool.rows[env.slot_pool, env.slot_member]
+    middle = int(np.flatnonzero(rows == 2)[0])
+    # the middle agent sees the agents 2 m ahead and behind, never itself or the farther ones
+    seen = observation["agents"][middle, :, 0] * env_cfg.position_scale
+    np.testing.assert_allclose(np.sort(seen), [-2.0, 2.0], atol=1e-4)
+    assert (observation["agents_mask"] == 1.0).all()
+    # every agent observes lane 0, the group lane nearest its own start and keys
+    np.testing.assert_allclose(observation["lanes"][:, 0, :, 2], 1.0, atol=1e-5)  # traffic direction along +x
+

@@ -1,8 +1,10 @@
 import numpy as np
 
 from hybrid.data.scene import NO_LANE
-from hybrid.rl.config import RLConfig
-from hybrid.rl.subscene import divide, ground_truth_key_positions, lane_adjacency, partition
+from hybrid.eval.prediction import KeyPositions
+from hybrid.rl.config import EnvConfig, RLConfig
+from hybrid.rl.pool import build_pool
+from hybrid.rl.subscene import divide, ground_truth_key_positions, lane_adjacency, pairs_together, partition
 from tests.rl.scenes import road_lanes, road_scene
 
 
@@ -72,3 +74,35 @@ def test_partition_covers_every_agent_once_and_respects_the_cap():
     assert max(len(g.rows) for g in capped) == 2
     assert sorted(np.concatenate([g.rows for g in capped]).tolist()) == list(range(5))
     assert [0, 2] in [sorted(g.rows.tolist()) for g in capped]  # closest pair (3.5 m at step 30) merged first
+
+
+def test_sub_scene_pairs_are_kept_together_up_to_the_group_cap():
+    scene = road_scene()
+    keys, subscenes = _divided(scene)
+    whole = partition(subscenes, keys.calibrated[:, 0], max_agents=8)
+    together, total = pairs_together(subscenes, whole)
+    assert together == total and total > 0
+    capped = partition(subscenes, keys.calibrated[:, 0], max_agents=2)
+    split, same_total = pairs_together(subscenes, capped)
+    assert same_total == total and split < total
+    # the pool counts each (scene, joint sample) once, on its first group
+    assert build_pool([scene], keys, EnvConfig(), RLConfig()).share_pairs_together == 1.0
+    small = EnvConfig(max_agents=2, max_group_agents=2)
+    assert build_pool([scene], keys, small, RLConfig()).share_pairs_together == split / total < 1.0
+
+
+def test_pool_simulates_joint_samples_of_each_agents_rank_r_mode():
+    scene = road_scene()
+    truth = ground_truth_key_positions([scene], RLConfig().key_steps)
+    shifted = truth.calibrated + np.array([0.0, 0.3], np.float32)  # a second, slightly different mode
+    calibrated = np.concatenate([truth.calibrated, shifted], axis=1)  # [5, 2, n_key, 2]
+    probabilities = np.tile(np.array([[0.3, 0.7]], np.float32), (5, 1))
+    probabilities[0] = [0.8, 0.2]  # agent 0 prefers mode 0, everyone else mode 1
+    keys = KeyPositions(calibrated, calibrated, probabilities, truth.scene_index, truth.agent_index, truth.steps)
+    pool = build_pool([scene], keys, EnvConfig(), RLConfig(), ranks=[0])
+    assert set(pool.rank.tolist()) == {0}
+    for record in range(len(pool)):
+        for member in range(pool.num_agents[record]):
+            row = pool.rows[record, member]
+            best = int(np.argmax(probabilities[row]))
+            np.testing.assert_array_equal(pool.key_positions[record, member], calibrated[row, best])
