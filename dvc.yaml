@@ -1,4 +1,4 @@
-# The whole study: data → Table 2 → Table 3 → reward grid → Table 1 → reports/.
+# The whole study: data → Table 2 → Table 3 → reward grid → Table 1 (default and dense data) → reports/.
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
 # the whole conf/ tree (a profile or a default it composes changes what every stage computes). A rerun
 # stage is cheap where nothing it uses changed: stage outputs are cached by config hash under .cache/stages.
@@ -82,6 +82,20 @@ stages:
     metrics:
       - metrics/main_table.json:
           cache: false
+  main_table_dense:
+    cmd: >-
+      python -m hybrid.train -m ablation=main_table_dense profile=${profile} seed=${seeds}
+      && python -m hybrid.report --metrics main_table_dense --metrics-out metrics/main_table_dense.json
+      --profile ${profile}
+    deps:
+      - hybrid
+      - conf
+    params:
+      - profile
+      - seeds
+    metrics:
+      - metrics/main_table_dense.json:
+          cache: false
   report:
     cmd: python -m hybrid.report --profile ${profile}
     params:
@@ -93,8 +107,11 @@ stages:
       - metrics/rl_table.json
       - metrics/reward_weights.json
       - metrics/main_table.json
+      - metrics/main_table_dense.json
     outs:
       - reports/table1_main.md:
+          cache: false
+      - reports/table1_main_dense.md:
           cache: false
       - reports/table2_dl_heterogeneity.md:
           cache: false

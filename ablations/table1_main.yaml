@@ -6,7 +6,7 @@ title: "Table 1 (analogue): all predictors on the same val split"
 experiment: main_table
 report: table1_main
 command: python -m hybrid.train -m ablation=main_table
-columns: [minADE, minFDE, MR, DAC, brier_minFDE, collision_rate, feasible_rate]
+columns: [minADE, minFDE, MR, DAC, brier_minFDE, collision_rate, overlap_rate, feasible_rate]
 rows:
   - {key: cv, label: Constant velocity}
   - {key: lane_follow, label: Lane-following}

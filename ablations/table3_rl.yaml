@@ -6,7 +6,7 @@ experiment: rl_table
 report: table3_rl
 command: python -m hybrid.train -m ablation=rl_table
 # untrained_minADE: the same rollouts with the policy's initial weights (training must beat it)
-columns: [minADE, minFDE, untrained_minADE, MR, DAC, collision_rate, feasible_rate, goal_reach_rate]
+columns: [minADE, minFDE, untrained_minADE, MR, DAC, collision_rate, overlap_rate, feasible_rate, goal_reach_rate]
 rows:
   - key: vanilla
     label: Vanilla-PPO

@@ -67,8 +67,14 @@ class PerAgentEnv(gym.Env):
             pool.start_yaw_rate[r, m],
             self.env_cfg,
         )
-        self.others_valid = (np.arange(self.env_cfg.max_agents) < pool.num_agents[r])[None]
-        self.others_valid[0, self.member] = False
+        # the group mates it observes: the `max_agents` nearest at the start (a group may hold more)
+        mates = np.delete(np.arange(pool.num_agents[r]), self.member)
+        gap = np.linalg.norm(pool.start_position[r, mates] - pool.start_position[r, self.member], axis=-1)
+        count = self.env_cfg.max_agents
+        self.mates = np.zeros(count, np.int64)
+        chosen = np.sort(mates[np.argsort(gap, kind="stable")[:count]])
+        self.mates[: len(chosen)] = chosen
+        self.others_valid = (np.arange(count) < len(chosen))[None]
         keys = pool.key_positions[r, m]  # [1, n_key, 2]
         if self.reward_cfg.goal_form == "interpolated":
             self.centre = rewards.goal_path(pool.start_position[r, m], keys, self.key_steps)[0]
@@ -78,9 +84,10 @@ class PerAgentEnv(gym.Env):
         return self._observe(), {}
 
     def _others(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        r = self.record
-        velocity = self.pool.start_velocity[r][None]
-        return self.pool.start_position[r][None] + velocity * self.t * DT, self.pool.start_heading[r][None], velocity
+        r, mates = self.record, self.mates
+        velocity = self.pool.start_velocity[r, mates][None]
+        position = self.pool.start_position[r, mates][None] + velocity * self.t * DT
+        return position, self.pool.start_heading[r, mates][None], velocity
 
     def _observe(self) -> dict[str, np.ndarray]:
         pool, r, cfg = self.pool, self.record, self.env_cfg
@@ -88,6 +95,7 @@ class PerAgentEnv(gym.Env):
         goal = pool.key_positions[r, self.member, goal_index][None]
         time_left = (self.key_steps[goal_index] - self.t) * DT
         position, heading, velocity = self._others()
+        lanes = cfg.max_lanes  # the group's lanes nearest its members (the batched env picks them per agent)
         target = self.centre[[min(self.t, self.horizon - 1)]]
         observation = {
             "motion": motion_features(
@@ -95,14 +103,14 @@ class PerAgentEnv(gym.Env):
             ),
             "lanes": lane_features(
                 self.state,
-                pool.node_position[[r]],
-                pool.node_direction[[r]],
-                pool.node_offset[[r]],
-                pool.lane_passable[[r], :, self.t],
-                pool.lane_valid[[r]],
+                pool.node_position[[r], :lanes],
+                pool.node_direction[[r], :lanes],
+                pool.node_offset[[r], :lanes],
+                pool.lane_passable[[r], :lanes, self.t],
+                pool.lane_valid[[r], :lanes],
                 cfg,
             ),
-            "lanes_mask": pool.lane_valid[[r]].astype(np.float32),
+            "lanes_mask": pool.lane_valid[[r], :lanes].astype(np.float32),
             "agents": agent_features(self.state, position, heading, velocity, self.others_valid, cfg),
             "agents_mask": self.others_valid.astype(np.float32),
         }

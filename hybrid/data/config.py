@@ -20,6 +20,7 @@ class SyntheticConfig:
     min_agents: int = 5
     max_agents: int = 40
     density: float = 1.0  # multiplier on the number of agents a map's lane length supports
+    gap_scale: float = 1.0  # multiplier on every driver's IDM time headway and minimum gap (dense preset: 0.4)
     position_noise: float = 0.05  # std of the observation noise, metres
     dropout_probability: float = 0.15  # share of non-focal tracks that appear or vanish part-way
 
@@ -27,6 +28,7 @@ class SyntheticConfig:
         check_range("data.synthetic.min_agents", self.min_agents, 1)
         check_range("data.synthetic.max_agents", self.max_agents, self.min_agents, 256)
         check_range("data.synthetic.density", self.density, 0.0)
+        check_range("data.synthetic.gap_scale", self.gap_scale, 0.05, 10.0)
         check_range("data.synthetic.position_noise", self.position_noise, 0.0, 5.0)
         check_range("data.synthetic.dropout_probability", self.dropout_probability, 0.0, 1.0)
         for name, weight in self.families.items():

@@ -46,7 +46,7 @@ EXPERIMENT_TAGS = {"mlflow.experimentKind": "custom_model_development"}
 DATASET_DIGEST_LENGTH = 36  # MLflow refuses longer dataset digests
 SOURCE_NAME = "python -m hybrid.train"  # the runs table's Source column
 # the final metrics every row logs, in the order a reader compares them (README "MLflow conventions")
-HEADLINE_METRICS = ("minADE", "minFDE", "MR", "brier_minFDE", "DAC", "collision_rate", "feasible_rate")
+HEADLINE_METRICS = ("minADE", "minFDE", "MR", "brier_minFDE", "DAC", "collision_rate", "overlap_rate", "feasible_rate")
 
 
 class TrackingUnavailable(UserError, RuntimeError):

@@ -140,7 +140,9 @@ def _draw(draft: _Draft, config: SyntheticConfig, num_steps: int, dt: float) -> 
     rng = draft.rng
     road = make_map(draft.family, rng, num_steps * dt)
     lanes, drivable_area = to_scene_map(road, num_steps, dt)
-    first_lane, station, drivers = spawn(road, config.min_agents, config.max_agents, config.density, rng)
+    first_lane, station, drivers = spawn(
+        road, config.min_agents, config.max_agents, config.density, rng, config.gap_scale
+    )
     routes = sample_routes(road, first_lane, rng)
     spontaneous = rng.random((num_steps, len(station))) < SPONTANEOUS_LANE_CHANGE
     draft.road, draft.lanes, draft.drivable_area = road, lanes, drivable_area

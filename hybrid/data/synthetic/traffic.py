@@ -59,7 +59,9 @@ class Plan:
     lane: np.ndarray  # [T, A] lane the agent occupies (after lane changes)
 
 
-def sample_drivers(count: int, rng: np.random.Generator) -> Drivers:
+def sample_drivers(count: int, rng: np.random.Generator, gap_scale: float = 1.0) -> Drivers:
+    """Vehicle types and IDM parameters; `gap_scale` multiplies every time headway and minimum gap
+    (below 1: the tight following and short queues of the dense preset)."""
     kind = rng.choice(3, size=count, p=[0.9, 0.05, 0.05])
     agent_type = np.array([AgentType.VEHICLE, AgentType.BUS, AgentType.MOTORCYCLIST], np.int8)[kind]
     length = np.select([kind == 1, kind == 2], [rng.uniform(10.0, 12.5, count), rng.uniform(2.0, 2.4, count)])
@@ -73,13 +75,18 @@ def sample_drivers(count: int, rng: np.random.Generator) -> Drivers:
         speed_factor=factor,
         max_accel=np.where(kind == 1, 0.8, rng.uniform(1.2, 2.2, count)),
         comfort_decel=rng.uniform(1.8, 3.0, count),
-        headway=rng.uniform(1.0, 1.8, count),
-        min_gap=rng.uniform(2.0, 3.0, count),
+        headway=gap_scale * rng.uniform(1.0, 1.8, count),
+        min_gap=gap_scale * rng.uniform(2.0, 3.0, count),
     )
 
 
 def spawn(
-    road: RoadMap, min_agents: int, max_agents: int, density: float, rng: np.random.Generator
+    road: RoadMap,
+    min_agents: int,
+    max_agents: int,
+    density: float,
+    rng: np.random.Generator,
+    gap_scale: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, Drivers]:
     """Starting lanes, stations along them and drivers; centres at least a vehicle length apart.
 
@@ -92,7 +99,7 @@ def spawn(
     num_candidates = 3 * wanted + 8
     lane = rng.choice(len(road), size=num_candidates, p=weight / weight.sum())
     local = rng.uniform(0.0, 1.0, num_candidates) * road.length[lane]
-    drivers = sample_drivers(num_candidates, rng)
+    drivers = sample_drivers(num_candidates, rng, gap_scale)
     position = np.clip(local / road.length[lane], 0.0, 1.0) * (LANE_POINTS - 1)
     index = np.minimum(position.astype(int), LANE_POINTS - 2)
     frac = (position - index)[:, None]

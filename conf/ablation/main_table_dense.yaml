@@ -1,0 +1,14 @@
+# @package _global_
+# Table 1 analogue on the dense-interaction preset (data=synthetic_dense), where scene compatibility is
+# measurable. Run: python -m hybrid.train -m ablation=main_table_dense
+defaults:
+  - override /stage: hybrid
+  - override /data: synthetic_dense
+tracking:
+  experiment: main_table_dense
+  ablation: main_table_dense
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    params:
+      seed: 0,1,2
