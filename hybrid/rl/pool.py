@@ -27,7 +27,8 @@ _PASSABLE[[TrafficLight.NONE, TrafficLight.GREEN, TrafficLight.YELLOW]] = (1.0, 
 
 @dataclass(frozen=True)
 class EpisodePool:
-    """`G` groups padded to `A` = `env.max_group_agents` agents, `Lm` lanes of `P` nodes and `B` boundary segments; horizon `H` steps."""
+    """`G` groups padded to `A` = `env.max_group_agents` agents, `Lm` = `env.max_group_lanes` lanes of `P` nodes
+    and `B` boundary segments; horizon `H` steps."""
 
     num_agents: np.ndarray  # [G] int64
     start_position: np.ndarray  # [G, A, 2]
@@ -95,18 +96,16 @@ def build_pool(
             groups = partition(subscenes, keys, env_cfg.max_group_agents)
             together, total = pairs_together(subscenes, groups)
             for index, group in enumerate(groups):
-                record = (
-                    _group_record(
-                        scene,
-                        scene_index,
-                        rank,
-                        rows[group.rows],
-                        agents[group.rows],
-                        keys[group.rows],
-                        group.lanes,
-                        horizon,
-                        env_cfg,
-                    )
+                record = _group_record(
+                    scene,
+                    scene_index,
+                    rank,
+                    rows[group.rows],
+                    agents[group.rows],
+                    keys[group.rows],
+                    group.lanes,
+                    horizon,
+                    env_cfg,
                 )
                 record["pairs_together"] = np.int64(together if index == 0 else 0)
                 record["pairs_total"] = np.int64(total if index == 0 else 0)

@@ -132,11 +132,10 @@ def test_overlap_counts_joint_samples_where_the_focal_agent_meets_another_agent(
     time = np.arange(11, dtype=np.float64)
     focal = np.stack([time, np.zeros(11)], axis=-1)
     beside = np.stack([time, np.full(11, 0.6)], axis=-1)  # 0.6 m to its left at every step
+    far = np.stack([time - 3.0, np.full(11, 30.0)], axis=-1)
     behind = np.stack([time - 3.0, np.zeros(11)], axis=-1)  # on its path, 3 m behind: no overlap
     # agent order [other, focal, other]; sample 0: the focal meets `beside`; sample 1: only `behind` is near
-    joint = np.stack(
-        [np.stack([beside, behind]), np.stack([focal, focal]), np.stack([behind + [0.0, 30.0]] * 2)]
-    )  # [M=3, K=2, F, 2]
+    joint = np.stack([np.stack([beside, behind]), np.stack([focal, focal]), np.stack([far, far])])  # [M=3, K=2, F, 2]
     is_focal = np.array([False, True, False])
     assert metrics.joint_overlap_counts(joint, is_focal, 1.0) == (1, 2)
     assert metrics.joint_overlap_counts(joint, is_focal, 0.5) == (0, 2)

@@ -158,4 +158,3 @@ def test_a_group_larger_than_the_observation_shows_each_agent_its_nearest_mates(
     assert (observation["agents_mask"] == 1.0).all()
     # every agent observes lane 0, the group lane nearest its own start and keys
     np.testing.assert_allclose(observation["lanes"][:, 0, :, 2], 1.0, atol=1e-5)  # traffic direction along +x
-
