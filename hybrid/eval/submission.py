@@ -5,8 +5,9 @@
   30 steps, mode after mode, each row carrying its mode's probability; a sequence's 6 sum to 1.
 - Argoverse 2 (av2's own `ChallengeSubmission`, serialised by its `to_parquet`): per scenario, K = 6
   trajectories of 60 steps for the focal and every scored track, and one probability per world.
-  World k is mode k of every track, with the focal track's probability of mode k: every predictor's
-  mode k is the same kind of future for each agent (one speed profile, one decoder anchor).
+  World r is joint sample r (`prediction.joint_samples`: every track's rank-r mode by probability, the
+  pairing the RL rollout simulates and the collision rate scores), with its probability by
+  `joint_probabilities` (the focal track's rank-r probability).
 
 Coordinates are the world (city) frame the predictions are in.
 """
@@ -20,7 +21,7 @@ import numpy as np
 
 from hybrid.data.errors import DataError
 from hybrid.data.scene import Scene
-from hybrid.eval.prediction import Prediction
+from hybrid.eval.prediction import Prediction, joint_probabilities, joint_samples
 from hybrid.files import atomic_write
 from hybrid.validation import ConfigError
 
@@ -122,9 +123,12 @@ def _av2_parquet(prediction: Prediction, scenes: list[Scene]) -> tuple[bytes, di
     scored = _rows_of_agents(prediction, scenes, "scored")  # the focal track is scored too
     predictions, tracks = {}, {}
     for scene, focal_rows, scored_rows in zip(scenes, focal, scored, strict=True):
-        probabilities = _normalised(prediction.probabilities[next(iter(focal_rows.values()))])
+        rows = np.array([focal_rows[a] for a in sorted(focal_rows)] + list(scored_rows.values()), np.int64)
+        is_focal = np.arange(len(rows)) < len(focal_rows)
+        probabilities = _normalised(joint_probabilities(prediction.probabilities[rows], is_focal))
+        joint = joint_samples(prediction.trajectories[rows], prediction.probabilities[rows])
         trajectories = {
-            str(scene.agents.id[a]): prediction.trajectories[row].astype(np.float64) for a, row in scored_rows.items()
+            str(scene.agents.id[a]): joint[len(focal_rows) + i].astype(np.float64) for i, a in enumerate(scored_rows)
         }
         predictions[scene.scene_id] = (probabilities, trajectories)
         tracks[scene.scene_id] = sorted(trajectories)
