@@ -1,7 +1,8 @@
 # The dense-interaction preset of the embedded generator (`data=synthetic_dense`): junction maps only
 # (intersections with unprotected turns, T-junctions, merges), three times the traffic a map's lanes
 # support, and drivers who follow at 0.4 x the default headway and minimum gap (queues, tight merges).
-# Scene compatibility is measurable here: constant velocity's val_overlap_rate is >= 10% (README "Metrics").
+# profile=default, seed 0: constant velocity val_collision_rate 0.0046 (default data 0.0025), val_overlap_rate
+# 0.109 (default data 0.143); README "Metrics".
 defaults:
   - synthetic
   - _self_
