@@ -22,11 +22,11 @@ from hybrid.data.scene import Scene
 from hybrid.data.sources import LoadedData, load_splits
 from hybrid.errors import UserError
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor, SplinePredictor
-from hybrid.eval.evaluate import evaluate
+from hybrid.eval.evaluate import evaluate_scenes
 from hybrid.eval.figures import draw_dl_vs_hybrid
 from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
-from hybrid.files import file_lock
+from hybrid.files import atomic_write, file_lock
 from hybrid.hashing import code_hash, config_hash
 from hybrid.rl.rollout import RLPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 Results = dict[str, dict[str, float]]
 # rows that read nothing of the job's model, policy or reward: one run per sweep and seed serves every job
 REFERENCE_ROWS = ("cv", "lane_follow", "spline")
+PER_SCENE_DIR = "per_scene"  # artifact folder of the per-scene tables (`hybrid.eval.evaluate.evaluate_scenes`)
 
 
 class NonFiniteResult(UserError):
@@ -163,8 +164,8 @@ class StageRunner:
             keys = self._ground_truth_keys()
             cfg = self.cfg
             untrained = RLPredictor.untrained(cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed)
-            initial = evaluate(
-                untrained.rollout(self.val, keys, "RL rollouts, untrained").prediction(), self.val, cfg.eval
+            initial = self._evaluate_split(
+                run, "val_untrained", untrained.rollout(self.val, keys, "RL rollouts, untrained").prediction()
             )
             rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts, trained")
             extra = {f"val_untrained_{k}": v for k, v in initial.items()}
@@ -351,10 +352,17 @@ class StageRunner:
                 run.log_artifact(path, "dataset_card")
             yield run
 
-    def _evaluate(self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None) -> None:
+    def _evaluate(
+        self,
+        run: Run,
+        row: str,
+        prediction: Prediction,
+        extra: dict[str, float] | None = None,
+        split: str = "val",
+    ) -> None:
         if not np.isfinite(prediction.trajectories).all():
             raise NonFiniteResult(f"row {row}: the predictor produced non-finite positions; nothing was logged")
-        metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval).items()}
+        metrics = {f"{split}_{k}": v for k, v in self._evaluate_split(run, split, prediction).items()}
         metrics.update(extra or {})
         metrics["data_skipped_files"] = float(len(self.data.skipped))
         bad = [k for k, v in metrics.items() if not np.isfinite(v)]
@@ -362,6 +370,16 @@ class StageRunner:
             raise NonFiniteResult(f"row {row}: non-finite metrics {bad}; nothing was logged")
         run.log_metrics(metrics)
         self.results[row] = metrics
+
+    def _evaluate_split(self, run: Run, name: str, prediction: Prediction) -> dict[str, float]:
+        """The means of `evaluate` on the split (`val` or `test`, by the prefix of `name`); its per-scene table
+        is logged as `per_scene/<name>.parquet`, so that the report can pair two rows scene by scene."""
+        scenes = self.data.splits[name.split("_")[0]]
+        means, table = evaluate_scenes(prediction, scenes, self.cfg.eval)
+        path = self._artifact_dir(run) / f"{name}.parquet"
+        atomic_write(path, table.to_parquet(index=False))
+        run.log_artifact(path, PER_SCENE_DIR)
+        return means
 
 
 def run_stage(cfg: Config, config_yaml: str, tracker: Tracker) -> Results:

@@ -15,7 +15,7 @@ class EvalConfig:
     max_acceleration: float = 8.0  # m/s^2, kinematic feasibility
     min_curvature_speed: float = 1.0  # m/s, below this the heading is noise and curvature is not checked
     velocity_window: int = 5  # observed steps the starting velocity of the feasibility check is fitted over
-    dac_agents: str = "all"  # all | focal (argoverse-api scores DAC on the focal agent only)
+    dac_agents: str = "focal"  # focal (the leaderboard: focal agent, every mode) | all; DAC_all is logged either way
 
     def __post_init__(self) -> None:
         check_range("eval.miss_threshold", self.miss_threshold, 0.0)

@@ -3,13 +3,13 @@ import pytest
 
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
 from hybrid.eval.config import EvalConfig
-from hybrid.eval.evaluate import evaluate
+from hybrid.eval.evaluate import evaluate, evaluate_scenes, table_means
 from hybrid.eval.prediction import Prediction
 from hybrid.validation import ConfigError
 from tests.eval.scenes import make_scene, square_area, straight_tracks
 
 NUM_OBSERVED, NUM_FUTURE, DT = 20, 30, 0.1
-ALL_KEYS = ["minADE", "minFDE", "MR", "brier_minFDE", "DAC", "collision_rate", "feasible_rate"]
+ALL_KEYS = ["minADE", "minFDE", "MR", "brier_minFDE", "DAC", "DAC_all", "collision_rate", "feasible_rate"]
 
 
 def three_agent_tracks() -> np.ndarray:
@@ -60,10 +60,11 @@ def test_dac_is_computed_over_the_scenes_that_have_a_map_only():
     map_free = make_scene(tracks, NUM_OBSERVED, DT, focal=[True, False, False], scene_id="map_free")
     # agent 0 reaches x = 24.5 and leaves the square; agents 1 and 2 (x <= 19.6) stay inside
     prediction = ConstantVelocityPredictor(num_modes=1).predict([with_map, map_free])
-    results = evaluate(prediction, [with_map, map_free], EvalConfig())
-    assert results["DAC"] == pytest.approx(2 / 3)
-    focal_only = evaluate(prediction, [with_map, map_free], EvalConfig(dac_agents="focal"))
-    assert focal_only["DAC"] == 0.0  # argoverse-api's convention: only the focal agent, which leaves
+    results = evaluate(prediction, [with_map, map_free], EvalConfig(dac_agents="all"))
+    assert results["DAC"] == pytest.approx(2 / 3) and results["DAC_all"] == results["DAC"]
+    focal_only = evaluate(prediction, [with_map, map_free], EvalConfig())
+    assert focal_only["DAC"] == 0.0  # the leaderboard's convention (the default): only the focal agent, which leaves
+    assert focal_only["DAC_all"] == pytest.approx(2 / 3)
     assert "DAC" not in evaluate(LaneFollowingPredictor().predict([map_free]), [map_free], EvalConfig())
 
 
@@ -120,3 +121,29 @@ def test_bad_eval_config_values_name_their_key():
         EvalConfig(dac_agents="some")
     with pytest.raises(ConfigError, match=r"eval\.velocity_window"):
         EvalConfig(velocity_window=0)
+
+
+def test_the_per_scene_table_holds_every_scene_and_its_means_are_the_logged_means():
+    tracks = three_agent_tracks()
+    valid = np.ones(tracks.shape[:2], bool)
+    valid[0, -1] = False  # the focal agent of scene "unscored" cannot be scored: the scene keeps one empty row
+    scenes = [
+        make_scene(tracks, NUM_OBSERVED, DT, focal=[True, True, False], drivable_area=square_area(-21, 21)),
+        make_scene(tracks, NUM_OBSERVED, DT, focal=[True, False, False], scene_id="map_free"),
+        make_scene(tracks, NUM_OBSERVED, DT, valid=valid, focal=[True, False, False], scene_id="unscored"),
+    ]
+    prediction = ConstantVelocityPredictor().predict(scenes)
+    means, table = evaluate_scenes(prediction, scenes, EvalConfig())
+    assert means == evaluate(prediction, scenes, EvalConfig())
+    assert table["scene_id"].tolist() == ["scene", "scene", "map_free", "unscored"]
+    assert table["agent_id"].tolist() == ["agent0", "agent1", "agent0", ""]
+    assert {"minADE", "minFDE", "miss", "brier_minFDE", "DAC", "n_DAC", "collision_rate", "n_collision_rate"} <= set(
+        table.columns
+    )
+    assert np.isnan(table["minADE"].iloc[-1]) and not np.isnan(table["feasible_rate"].iloc[-1])
+    assert np.isnan(table["DAC"].iloc[2]) and table["n_DAC"].iloc[2] == 0  # no map: no DAC, weight 0
+    assert table["n_collision_rate"].iloc[0] == 3  # three agents: three pairs
+    recomputed = table_means(table)
+    assert recomputed.keys() == means.keys()
+    for name, value in means.items():
+        assert recomputed[name] == pytest.approx(value, abs=1e-6), name
