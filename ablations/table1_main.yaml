@@ -6,7 +6,8 @@ title: "Table 1 (analogue): all predictors on the same val split"
 experiment: main_table
 report: table1_main
 command: python -m hybrid.train -m ablation=main_table
-columns: [minADE, minFDE, MR, DAC, brier_minFDE, collision_rate, feasible_rate]
+paper_source: {data: av1, split: test, label: AV1 test}
+columns: [minADE, minFDE, MR, DAC, DAC_all, brier_minFDE, collision_rate, feasible_rate]
 rows:
   - {key: cv, label: Constant velocity}
   - {key: lane_follow, label: Lane-following}
@@ -15,3 +16,10 @@ rows:
   - key: hybrid
     label: Hybrid DL + RL (the paper's)
     paper: {minADE: 0.8046, minFDE: 1.2461, MR: 0.1392, DAC: 0.9905}
+claims:
+  - {claim: "Hybrid improves DAC over DL-only (focal agent, every mode)", better: hybrid, worse: dl, metric: DAC}
+  - {claim: "Hybrid improves scene compatibility (collision rate) over DL-only", better: hybrid, worse: dl,
+     metric: collision_rate}
+  - {claim: "Hybrid: the learned RL stage beats a non-learned tracker on the same DL key positions", better: hybrid,
+     worse: dl_tracker, metric: minADE}
+  - {claim: "DL (our check): the DL stage beats constant velocity", better: dl, worse: cv, metric: minFDE}

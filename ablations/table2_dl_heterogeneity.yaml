@@ -4,6 +4,7 @@ title: "Table 2: heterogeneity encodings in the DL stage"
 experiment: dl_table
 report: table2_dl_heterogeneity
 command: python -m hybrid.train -m ablation=dl_table
+paper_source: {data: av1, split: val, label: AV1 val}
 columns: [minADE, minFDE, MR, DAC]
 rows:
   - key: none
@@ -18,3 +19,10 @@ rows:
   - key: type_attr_dir_stack
     label: "attr Lane/Agent · stack L/R/F/B (paper's)"
     paper: {minADE: 0.709, minFDE: 1.114, MR: 0.117}
+# the paper's ordering none > type_attr > dir_attr_type_stack > type_attr_dir_stack (minFDE), pair by pair
+claims:
+  - {claim: "DL: lane/agent attributes beat no heterogeneity", better: type_attr, worse: none, metric: minFDE}
+  - {claim: "DL: direction attributes with type stacking beat lane/agent attributes", better: dir_attr_type_stack,
+     worse: type_attr, metric: minFDE}
+  - {claim: "DL: type attributes with direction stacking (the paper's) beat direction attributes with type
+       stacking", better: type_attr_dir_stack, worse: dir_attr_type_stack, metric: minFDE}

@@ -5,8 +5,10 @@ title: "Table 3: the RL stage (sub-scenes from ground-truth key positions)"
 experiment: rl_table
 report: table3_rl
 command: python -m hybrid.train -m ablation=rl_table
+# the dataset and split of the paper's numbers: a Δ is computed only for runs on the same data
+paper_source: {data: av1, split: val, label: AV1 val}
 # untrained_minADE: the same rollouts with the policy's initial weights (training must beat it)
-columns: [minADE, minFDE, untrained_minADE, MR, DAC, collision_rate, feasible_rate, goal_reach_rate]
+columns: [minADE, minFDE, untrained_minADE, MR, DAC, DAC_all, collision_rate, feasible_rate, goal_reach_rate]
 rows:
   - key: vanilla
     label: Vanilla-PPO
@@ -21,3 +23,31 @@ rows:
     label: Transformer-PPO + kinematics (paper's)
     paper: {minADE: 0.19, minFDE: 0.43}
   - {key: spline, label: Cubic spline through the key positions (reference)}
+# The claims this table tests (hybrid/report.py): `better` beats `worse` on `metric` (per-scene, paired over
+# seeds and scenes; `better_split`/`worse_split` pick another per-scene table of the same run, e.g. the
+# untrained policy's). A claim is listed only when the spec has both rows. kind steps_to_target: agent-steps to a
+# common checkpoint val minADE (`checkpoint_val_minADE`).
+claims:
+  - {claim: "RL: Transformer PPO beats vanilla PPO (point mass)", better: transformer, worse: vanilla, metric: minADE}
+  - {claim: "RL: Transformer PPO beats vanilla PPO (kinematics)", better: transformer_kin, worse: vanilla_kin,
+     metric: minADE}
+  - {claim: "RL: the kinematic model improves accuracy (vanilla PPO)", better: vanilla_kin, worse: vanilla,
+     metric: minADE}
+  - {claim: "RL: the kinematic model improves accuracy (Transformer PPO)", better: transformer_kin,
+     worse: transformer, metric: minADE}
+  - {claim: "RL: the kinematic model speeds up training (vanilla PPO)", kind: steps_to_target, better: vanilla_kin,
+     worse: vanilla, metric: checkpoint_val_minADE}
+  - {claim: "RL: the kinematic model speeds up training (Transformer PPO)", kind: steps_to_target,
+     better: transformer_kin, worse: transformer, metric: checkpoint_val_minADE}
+  - {claim: "RL: trained on a small fraction of the training set, the policy generalises to val (vs the spline)",
+     better: transformer_kin, worse: spline, metric: minADE}
+  - {claim: "RL: trained on a small fraction of the training set, the policy generalises to val (vs the non-learned
+       tracker on the bicycle model)", better: transformer_kin, worse: tracker, metric: minADE}
+  - {claim: "RL (our check): vanilla PPO beats its own untrained initialisation", better: vanilla, worse: vanilla,
+     worse_split: val_untrained, metric: minADE}
+  - {claim: "RL (our check): vanilla PPO + kinematics beats its own untrained initialisation", better: vanilla_kin,
+     worse: vanilla_kin, worse_split: val_untrained, metric: minADE}
+  - {claim: "RL (our check): Transformer PPO beats its own untrained initialisation", better: transformer,
+     worse: transformer, worse_split: val_untrained, metric: minADE}
+  - {claim: "RL (our check): Transformer PPO + kinematics beats its own untrained initialisation",
+     better: transformer_kin, worse: transformer_kin, worse_split: val_untrained, metric: minADE}
