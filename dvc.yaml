@@ -104,6 +104,10 @@ stages:
           cache: false
       - reports/claims.md:
           cache: false
+      - reports/claims.json:
+          cache: false
+      - results:
+          cache: false
       - reports/README.md:
           cache: false
     plots:

@@ -6,11 +6,13 @@ import math
 import subprocess
 from pathlib import Path
 
+import pandas as pd
 import pytest
 import rerun as rr
 from mlflow.tracking import MlflowClient
 
 from benchmarks.bench_av2 import replicate_scenarios
+from hybrid.eval.evaluate import table_means
 from tests.cli import run_train
 
 VAL_KEYS = {"val_minADE", "val_minFDE", "val_MR", "val_brier_minFDE", "val_collision_rate", "val_feasible_rate"}
@@ -50,7 +52,12 @@ def test_baseline_on_synthetic_logs_both_rows_under_one_parent(workspace):
         assert VAL_KEYS | {"val_DAC"} <= set(run.data.metrics)
         assert run.data.metrics["val_DAC"] < 1.0
         artifacts = {a.path for a in client.list_artifacts(run.info.run_id)}
-        assert {"config.yaml", "pip_freeze.txt", "dataset_card"} <= artifacts
+        assert {"config.yaml", "pip_freeze.txt", "dataset_card", "per_scene"} <= artifacts
+        # the per-scene table: one row per val scene (one focal agent each), whose means are the logged metrics
+        table = pd.read_parquet(client.download_artifacts(run.info.run_id, "per_scene/val.parquet", str(workspace)))
+        assert table["scene_id"].nunique() == len(table) == 20
+        for name, value in table_means(table).items():
+            assert run.data.metrics[f"val_{name}"] == pytest.approx(value, abs=1e-6), name
 
 
 def test_baseline_on_map_free_argoverse1_has_no_dac(workspace, shared_data):
@@ -114,6 +121,8 @@ def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):
     assert VAL_KEYS | {"val_goal_reach_rate", "val_untrained_minADE", "rl/episode_reward"} <= set(
         paper_row.data.metrics
     )
+    per_scene = {a.path for a in client.list_artifacts(paper_row.info.run_id, "per_scene")}
+    assert per_scene == {"per_scene/val.parquet", "per_scene/val_untrained.parquet"}
     local = client.download_artifacts(paper_row.info.run_id, "rerun/rollouts.rrd", str(workspace))
     entities = {str(chunk.entity_path) for chunk in rr.chunk.RrdReader(local).stream()}
     assert any(e.endswith("/rl/agents") for e in entities) and any(e.endswith("/map/centerlines") for e in entities)

@@ -68,9 +68,9 @@ class RewardConfig:
     w_goal: float = 0.6
     w_smooth: float = 0.1
     w_collision: float = 0.5
-    alpha: float = 0.6  # own reward vs the sub-scene mean
-    # m, heat-map width: the time-aware centre starts on the agent, so it can be narrow (goal_form=key, the
-    # paper's, needs ~5 m to shape the first steps toward a key 10 m away)
+    alpha: float = 0.6  # own reward vs the sub-scene mean (our choice: the paper gives α only in words)
+    # m, heat-map width, our choice (the paper prints a standard normal): the time-aware centre starts on the agent,
+    # so it can be narrow (goal_form=key, the paper's form, needs ~5 m to shape the first steps toward a key 10 m away)
     goal_sigma: float = 2.0
     key_step_bonus: float = 3.0
     # interpolated (heat around the timed start → key path, README "Deviations") | key (the paper's as printed:
