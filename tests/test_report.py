@@ -287,3 +287,30 @@ def test_metrics_json(study, tmp_path):
     report.write_metrics("rl_table", tmp_path / "m.json", f"sqlite:///{study / 'mlflow.db'}")
     metrics = json.loads((tmp_path / "m.json").read_text())
     assert metrics["vanilla.minADE.n"] == 2 and "spline.minADE.mean" in metrics
+
+
+def test_a_delta_only_on_the_papers_dataset_and_split_and_a_test_block_when_test_metrics_exist():
+    spec = {
+        "name": "t",
+        "title": "T",
+        "command": "cmd",
+        "experiment": "t",
+        "columns": ["minADE"],
+        "paper_source": {"data": "av1", "split": "test", "label": "AV1 test"},
+        "rows": [{"key": "a", "label": "A", "paper": {"minADE": 0.8}}],
+    }
+    results = report.Results.empty()
+    metrics = [
+        {"run_id": "r0", "key": "val_minADE", "value": 1.0},
+        {"run_id": "r0", "key": "test_minADE", "value": 1.1},
+    ]
+    results.metrics = pd.DataFrame(metrics)
+    for data, has_delta in (("synthetic", False), ("av1", True)):
+        results.runs = pd.DataFrame(
+            [{"row": "a", "seed": "0", "run_id": "r0", "data": data, "experiment_id": "1", "recording": False}]
+        )
+        text = report.markdown_table(report.TableData(spec, results))
+        val, test = text.split("## val")[1].split("## test")
+        assert "minADE (paper, AV1 test)" in val and "Δ" not in val  # val against the paper's test: never a Δ
+        assert ("| +0.300 |" in test) == has_delta and ("Δ" in test.split("Cells are")[0]) == has_delta
+        assert ("no difference (Δ) is computed" in text) != has_delta
