@@ -261,7 +261,8 @@ def test_training_speed_without_checkpoint_evaluations_is_inconclusive():
 
 
 # ---- collect -------------------------------------------------------------------------------
-def test_collect_takes_the_newest_finished_run_per_row_and_seed_within_one_profile(tmp_path):
+def test_collect_takes_the_newest_finished_run_per_row_and_seed_within_one_profile(tmp_path, monkeypatch):
+    monkeypatch.setattr("hybrid.tracking.runs.pip_freeze", lambda: "")
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     tracker = Tracker(uri, "rl_table", None, "rl_table-sweep", {"ablation": "rl_table"})
     ids = {}
