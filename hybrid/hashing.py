@@ -17,6 +17,9 @@ from hybrid.files import atomic_write
 
 PACKAGE = "hybrid"
 PACKAGE_ROOT = Path(__file__).resolve().parent
+# modules that only shape the terminal (log filters, progress bars): editing them changes no output, so
+# they are left out of every closure rather than rebuild the data cache and retrain both stages
+PRESENTATION_MODULES = frozenset({"hybrid.console"})
 
 
 def config_hash(*sections: object) -> str:
@@ -86,12 +89,13 @@ def code_hash(*entry_modules: str) -> str:
 
 
 def import_closure(*entry_modules: str) -> list[str]:
-    """The entry modules and every project module they import, with the packages above each, sorted."""
+    """The entry modules and every project module they import, with the packages above each, sorted
+    (without `PRESENTATION_MODULES`)."""
     seen: set[str] = set()
     pending = list(entry_modules)
     while pending:
         module = pending.pop()
-        if module in seen:
+        if module in seen or module in PRESENTATION_MODULES:
             continue
         seen.add(module)
         pending.extend(_parents(module))

@@ -30,7 +30,7 @@ from hybrid.files import file_lock
 from hybrid.hashing import code_hash, config_hash
 from hybrid.rl.rollout import RLPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
-from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state
+from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state, run_name
 from hybrid.validation import ConfigError
 
 log = logging.getLogger(__name__)
@@ -164,9 +164,12 @@ class StageRunner:
             cfg = self.cfg
             untrained = RLPredictor.untrained(cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed)
             initial = evaluate(
-                untrained.rollout(self.val, keys, "RL rollouts, untrained").prediction(), self.val, cfg.eval
+                untrained.rollout(self.val, keys, f"RL rollouts {row}, untrained").prediction(),
+                self.val,
+                cfg.eval,
+                f"evaluation {row}, untrained",
             )
-            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts, trained")
+            rollout = self._rl_predictor(run).rollout(self.val, keys, f"RL rollouts {row}, trained")
             extra = {f"val_untrained_{k}": v for k, v in initial.items()}
             extra["val_goal_reach_rate"] = self._goal_reach(rollout.trajectories, keys)
             self._evaluate(run, row, rollout.prediction(), extra)
@@ -183,7 +186,7 @@ class StageRunner:
         with self._row_run("hybrid") as run:
             dl = self._dl_predictor(run)
             keys = self._key_positions(dl, run)
-            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts")
+            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts hybrid")
             prediction = rollout.prediction()
             self._evaluate(
                 run, "hybrid", prediction, {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
@@ -232,6 +235,7 @@ class StageRunner:
                 out_dir=checkpoint.parent,
                 logger=mlflow_logger(self.tracker, run),
                 num_workers=cfg.data.num_workers,
+                label=f"DL {run_name(cfg.model.heterogeneity, cfg.seed)}",
             )
             tmp = checkpoint.with_suffix(".tmp")
             shutil.copyfile(best, tmp)
@@ -264,7 +268,7 @@ class StageRunner:
         if model.exists():
             log.info("RL stage: reusing %s", model)
         else:
-            log.info("RL stage: training PPO for %d agent-steps (progress below)", cfg.rl.total_timesteps)
+            log.info("RL stage: training PPO for %d agent-steps", cfg.rl.total_timesteps)
             started = time.perf_counter()
             trained = train_policy(
                 self.data.splits["train"],
@@ -276,6 +280,7 @@ class StageRunner:
                 seed=cfg.seed,
                 out_dir=model.parent,
                 log_metrics=run.log_metrics,
+                label=f"PPO {run_name(self._rl_row_name(), cfg.seed)}",
             )
             if trained != model:
                 trained.replace(model)
@@ -354,7 +359,7 @@ class StageRunner:
     def _evaluate(self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None) -> None:
         if not np.isfinite(prediction.trajectories).all():
             raise NonFiniteResult(f"row {row}: the predictor produced non-finite positions; nothing was logged")
-        metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval).items()}
+        metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval, f"evaluation {row}").items()}
         metrics.update(extra or {})
         metrics["data_skipped_files"] = float(len(self.data.skipped))
         bad = [k for k, v in metrics.items() if not np.isfinite(v)]

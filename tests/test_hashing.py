@@ -38,6 +38,8 @@ def test_closures_hold_what_each_stage_imports_and_nothing_else():
     assert not any(name.startswith("hybrid.rl") for name in dl)
     assert not any(name.startswith("hybrid.dl") for name in rl)
     assert not {"hybrid.stages", "hybrid.tracking.runs", "hybrid.train"} & (dl | rl)
+    # the progress bars and log filters they import shape the terminal only, not an output
+    assert "hybrid.rl.progress" in rl and "hybrid.console" not in dl | rl | set(import_closure("hybrid.data.sources"))
     # relative imports and function-level imports count as well
     assert "hybrid.data.argoverse2" in import_closure("hybrid.data.sources")
 

@@ -28,8 +28,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from tqdm.auto import tqdm
 
+from hybrid.console import progress as console_progress
 from hybrid.data.argoverse1 import AV1_DT, load_av1_csv
 from hybrid.data.argoverse1_map import add_av1_map, map_fingerprint
 from hybrid.data.cache import CACHE_FORMAT_VERSION, CacheWriter, SceneShards, read_cache, read_manifest
@@ -260,9 +260,9 @@ def _parse(
     load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future, cfg.map_root, cfg.map_radius)
     workers = cfg.num_workers if cfg.num_workers > 1 and len(jobs) > 1 else 1
     skipped = SkipReport()
-    label = f"parsing {cfg.name} ({workers} worker{'s' if workers > 1 else ''})"
+    label = f"data: parsing {cfg.name} ({workers} worker{'s' if workers > 1 else ''})"
     results = ordered_map(load, [(path, split not in UNSCORED_SPLITS) for split, path in jobs], workers)
-    bar = tqdm(results, total=len(jobs), desc=label, unit="scenario", disable=not progress)
+    bar = console_progress(results, desc=label, total=len(jobs), unit="scenario", enabled=progress)
     try:
         for (split, _), result in zip(jobs, bar, strict=True):
             if isinstance(result, DataError):

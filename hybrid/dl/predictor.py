@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hybrid.console import progress
 from hybrid.data.dataset import make_loader
 from hybrid.data.scene import Scene
 from hybrid.dl.calibration import calibrate_key_positions
@@ -42,8 +43,9 @@ class DLPredictor:
         module = TrajectoryModule.load_from_checkpoint(str(path), map_location="cpu")
         return cls(module, batch_size, num_workers)
 
-    def _decode(self, scenes: list[Scene]) -> dict[str, np.ndarray]:
-        """World-frame trajectories `[N, K, F, 2]` and probabilities, with the agents' poses."""
+    def _decode(self, scenes: list[Scene], label: str = "DL prediction") -> dict[str, np.ndarray]:
+        """World-frame trajectories `[N, K, F, 2]` and probabilities, with the agents' poses; a bar
+        named `label` counts the batches."""
         check_scenes(scenes, self.model_cfg, "predict")
         loader = make_loader(scenes, self.batch_size, False, self.num_workers, seed=0, **loader_kwargs(self.model_cfg))
         parts: dict[str, list[np.ndarray]] = {
@@ -51,7 +53,7 @@ class DLPredictor:
         }
         device = self.module.device
         with torch.inference_mode():
-            for batch in loader:
+            for batch in progress(loader, desc=f"{label} ({len(scenes)} scenes)", total=len(loader), unit="batch"):
                 output = self.module(batch.to(device))
                 parts["location"].append(output.location.cpu().numpy())
                 parts["probability"].append(torch.softmax(output.logits, dim=-1).cpu().numpy())
@@ -76,7 +78,7 @@ class DLPredictor:
         The heading used to pick a lane of the right direction is the mode's direction of motion
         into the key step, or the agent's current heading where the mode barely moves.
         """
-        decoded = self._decode(scenes)
+        decoded = self._decode(scenes, "DL key positions")
         steps = np.asarray(self.model_cfg.key_steps, np.int64)
         trajectories = decoded["trajectories"]  # [N, K, F, 2] world
         raw = trajectories[:, :, steps - 1]

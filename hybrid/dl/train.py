@@ -16,6 +16,7 @@ from hybrid.data.dataset import make_loader
 from hybrid.data.scene import Scene
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.dl.module import TrajectoryModule
+from hybrid.dl.progress import LabelledProgressBar
 from hybrid.validation import ConfigError
 
 
@@ -74,6 +75,7 @@ def fit(
     logger: Any = None,
     num_workers: int = 2,
     progress: bool = True,
+    label: str = "DL training",
 ) -> Path:
     """Train on `train_scenes`, validate every epoch, keep the best (val_minFDE) and last checkpoints.
 
@@ -106,6 +108,8 @@ def fit(
     callbacks: list[L.Callback] = [checkpoint]
     if logger is not None:
         callbacks.append(LearningRateMonitor(logging_interval="epoch"))
+    if progress:
+        callbacks.append(LabelledProgressBar(label))  # `label`, epoch e/E: the console's one bar style
     trainer = L.Trainer(
         max_epochs=trainer_cfg.max_epochs,
         accelerator=trainer_cfg.accelerator,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hybrid.console import progress
 from hybrid.data.scene import Scene
 from hybrid.eval import metrics
 from hybrid.eval.baselines import agent_states, rows_by_scene
@@ -11,7 +12,9 @@ from hybrid.eval.config import EvalConfig
 from hybrid.eval.prediction import Prediction
 
 
-def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> dict[str, float]:
+def evaluate(
+    prediction: Prediction, scenes: list[Scene], cfg: EvalConfig, label: str = "evaluation"
+) -> dict[str, float]:
     """Score a prediction for `scenes`; the caller adds the split prefix (`val_`, `test_`).
 
     - minADE, minFDE, MR, brier_minFDE: over the focal agents whose final future step is valid.
@@ -27,6 +30,8 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
       is a last-step difference of noisy positions (AV1) would otherwise fail smooth predictions
       at their first step for noise alone.
 
+    A progress bar named `label` counts the scenes (hybrid/console.py: only on a terminal, only if slow).
+
     Raises ValueError when a focal agent observed at the current step has no prediction, when the
     prediction does not fit the scenes, or when there is no focal agent to score.
     """
@@ -34,7 +39,8 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
     rows_of_scene = rows_by_scene(prediction.scene_index, len(scenes))
     scored_rows, ground_truth, ground_truth_valid = [], [], []
     compliance, top1_per_scene = [], []
-    for scene, rows in zip(scenes, rows_of_scene, strict=True):
+    per_scene = progress(zip(scenes, rows_of_scene, strict=True), desc=label, total=len(scenes), unit="scene")
+    for scene, rows in per_scene:
         agents = prediction.agent_index[rows]
         _check_agents(scene, agents)
         future = slice(scene.num_observed, None)

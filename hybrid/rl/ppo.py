@@ -18,6 +18,7 @@ from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
 from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv
 from hybrid.rl.policy import policy_kwargs
 from hybrid.rl.pool import build_pool
+from hybrid.rl.progress import PPOProgress
 from hybrid.rl.subscene import ground_truth_key_positions
 
 MetricsLogger = Callable[[dict[str, float], int], None]
@@ -161,6 +162,7 @@ def train_policy(
     log_metrics: MetricsLogger | None = None,
     progress: bool = True,
     checkpoint_every: int = 5,
+    label: str = "PPO",
 ) -> Path:
     """Train PPO on sub-scenes of `rl.train_fraction` of `scenes`; returns the saved model zip.
 
@@ -190,7 +192,9 @@ def train_policy(
         model = make_model(env, policy_cfg, rl_cfg, seed)
         remaining = rl_cfg.total_timesteps
     callbacks = [MetricsCallback(log_metrics), CheckpointCallback(checkpoint, checkpoint_every)]
-    model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=not resumed)
+    if progress:  # the console's labelled bar (hybrid/rl/progress.py), not SB3's unlabelled one
+        callbacks.append(PPOProgress(label, remaining))
+    model.learn(remaining, callback=callbacks, reset_num_timesteps=not resumed)
     path = out_dir / MODEL_FILE
     save_atomically(model, path)
     checkpoint.unlink(missing_ok=True)

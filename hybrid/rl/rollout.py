@@ -15,8 +15,8 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy, MultiInputActorCriticPolicy
-from tqdm.auto import tqdm
 
+from hybrid.console import progress
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions, Prediction
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
@@ -119,7 +119,7 @@ class RLPredictor:
         velocity = np.zeros((count, num_modes, 2), np.float32)
         group = np.full((count, num_modes), -1, np.int64)
         next_group = 0
-        bar = tqdm(total=num_modes * horizon, desc=label, unit="step", disable=label is None)
+        bar = progress(desc=label or "RL rollouts", total=num_modes * horizon, unit="step", enabled=label is not None)
         for mode in range(num_modes):
             pool = build_pool(scenes, key_positions, self.env_cfg, self.rl_cfg, modes=[mode])
             num_slots = int(pool.num_agents.sum())

@@ -13,9 +13,11 @@ import platform
 import statistics
 import subprocess
 import time
+import urllib.parse
 import urllib.request
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -393,27 +395,47 @@ def child_metrics(client: MlflowClient, experiment_id: str, parent_run_id: str) 
 RECORDING_ARTIFACT = "rerun/rollouts.rrd"
 
 
-def recording_runs(client: MlflowClient, experiment_id: str, parent_run_id: str) -> dict[str, str]:
-    """Run name → run id of the children of a parent that hold a rerun recording."""
+@dataclass(frozen=True)
+class Recording:
+    """Where a run's rerun recording is: its run and the artifact's own URI (a local path for a local store)."""
+
+    run_id: str
+    artifact_uri: str
+
+    @property
+    def local_path(self) -> str | None:
+        """The file itself, when the store keeps its artifacts on this machine; None for a server's."""
+        parsed = urllib.parse.urlparse(self.artifact_uri)
+        if parsed.scheme == "file":
+            return urllib.request.url2pathname(parsed.path)
+        return self.artifact_uri if parsed.scheme == "" else None
+
+
+def recording_runs(client: MlflowClient, experiment_id: str, parent_run_id: str) -> dict[str, Recording]:
+    """Run name → recording, for the children of a parent that hold a rerun recording."""
     runs = client.search_runs(
         [experiment_id], filter_string=f"tags.`{MLFLOW_PARENT_RUN_ID}` = '{parent_run_id}'", max_results=5000
     )
     return {
-        run.info.run_name: run.info.run_id
+        run.info.run_name: Recording(run.info.run_id, f"{run.info.artifact_uri.rstrip('/')}/{RECORDING_ARTIFACT}")
         for run in runs
         if any(a.path == RECORDING_ARTIFACT for a in client.list_artifacts(run.info.run_id, "rerun"))
     }
 
 
-def where_to_look(uri: str, experiment: str, parent_run_id: str, recordings: Mapping[str, str]) -> str:
-    """What a user types next: the experiment and parent run, the UI command, each recording's download."""
+def where_to_look(uri: str, experiment: str, parent_run_id: str, recordings: Mapping[str, Recording]) -> str:
+    """What a user types next: the experiment and parent run, the UI command, and for each recording its
+    artifact path (opened as it is with `rerun` where the store is local) and the download that works anywhere."""
     lines = [
         f"experiment: {experiment}    parent run: {parent_run_id}",
         f"browse:     {ui_command(uri)}",
     ]
-    for name, run_id in recordings.items():
-        download = f"MLFLOW_TRACKING_URI={uri} mlflow artifacts download -r {run_id} -a {RECORDING_ARTIFACT} -d ."
-        lines.append(f"recording:  {name}: {download}")
+    for name, recording in recordings.items():
+        lines.append(f"recording:  {name} (run {recording.run_id}): {recording.artifact_uri}")
+        if recording.local_path is not None:
+            lines.append(f"            rerun {recording.local_path}")
+        download = f"MLFLOW_TRACKING_URI={uri} mlflow artifacts download -r {recording.run_id} -a {RECORDING_ARTIFACT}"
+        lines.append(f"            {download} -d . && rerun rollouts.rrd")
     return "\n".join(lines)
 
 

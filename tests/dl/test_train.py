@@ -3,6 +3,8 @@ import torch
 from dl_scenes import make_scene
 from lightning.pytorch.loggers import Logger
 
+from hybrid import console
+from hybrid.console import PROGRESS_ENV
 from hybrid.data.features import collate, featurise
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.dl.module import TrajectoryModule
@@ -53,12 +55,15 @@ def test_a_few_steps_drive_the_loss_down():
     assert np.mean(losses[-3:]) < 0.6 * np.mean(losses[:3]), losses
 
 
-def test_fit_logs_checkpoints_and_predicts(tmp_path):
+def test_fit_logs_checkpoints_and_predicts(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv(PROGRESS_ENV, "1")  # the bars, off a terminal, and at once
+    monkeypatch.setattr(console, "PROGRESS_DELAY_S", 0.0)
     train = [make_scene(s, num_agents=5) for s in range(16)]
     val = [make_scene(100 + s, num_agents=5) for s in range(6)] + [make_scene(200, with_map=False)]
     logger = MemoryLogger()
     model_cfg = ModelConfig(**SMALL)
-    best = fit(train, val, model_cfg, TrainerConfig(max_epochs=2, batch_size=8), 0, tmp_path, logger, 0, False)
+    trainer_cfg = TrainerConfig(max_epochs=2, batch_size=8)
+    best = fit(train, val, model_cfg, trainer_cfg, 0, tmp_path, logger, 0, True, label="DL none/seed0")
     assert best.is_file() and (tmp_path / "checkpoints" / "last.ckpt").is_file()
     for key in ("train_loss_epoch", "val_loss", "val_minADE", "val_minFDE", "val_MR"):
         assert len(logger.logged(f"dl/{key}")) == 2, key
@@ -83,6 +88,13 @@ def test_fit_logs_checkpoints_and_predicts(tmp_path):
     assert {"rectified_fraction", "key_dac_raw", "key_dac_calibrated"} <= stats.keys()
     map_free = key_positions.scene_index == len(val) - 1
     np.testing.assert_array_equal(key_positions.calibrated[map_free], key_positions.raw[map_free])
+    # every phase under its label, in the console's one bar style
+    bars = capsys.readouterr().err
+    labels = ("DL none/seed0, epoch 2/2", "DL none/seed0: validation", "DL prediction (7 scenes)")
+    labels += ("DL key positions (7 scenes)",)
+    for label in labels:
+        assert f"{label}: 100%|" in bars, label
+    assert "DataLoader 0" not in bars
 
 
 def test_to_world_inverts_the_agent_frame():

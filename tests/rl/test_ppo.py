@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 import torch
 
+from hybrid import console
+from hybrid.console import PROGRESS_ENV
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
 from hybrid.rl.env import observation_space
 from hybrid.rl.policy import SubSceneTransformer
@@ -43,7 +45,9 @@ def test_transformer_ignores_padded_context_and_survives_an_empty_one(lane_token
 
 
 @pytest.mark.parametrize("name", ["transformer", "mlp"])
-def test_ppo_trains_saves_and_rolls_out(tmp_path, name):
+def test_ppo_trains_saves_and_rolls_out(tmp_path, name, monkeypatch, capsys):
+    monkeypatch.setenv(PROGRESS_ENV, "1")  # the bars, off a terminal, and at once
+    monkeypatch.setattr(console, "PROGRESS_DELAY_S", 0.0)
     scenes = [road_scene()]
     logged = []
     policy_cfg = PolicyConfig(name=name)
@@ -57,8 +61,9 @@ def test_ppo_trains_saves_and_rolls_out(tmp_path, name):
         seed=0,
         out_dir=tmp_path,
         log_metrics=lambda metrics, step: logged.append((step, metrics)),
-        progress=False,
+        label=f"PPO {name}/seed0",
     )
+    assert f"PPO {name}/seed0: 100%|██████████| 256/256" in capsys.readouterr().err  # labelled, counts agent-steps
     assert path.exists() and path.suffix == ".zip" and not list(tmp_path.glob("*.tmp*"))
     assert len(logged) == 2 and logged[-1][0] == 256
     assert {
@@ -79,7 +84,8 @@ def test_ppo_trains_saves_and_rolls_out(tmp_path, name):
         probabilities=np.array([[0.7, 0.3]] * len(keys.agent_index), np.float32),
     )
     predictor = RLPredictor(path, policy_cfg, ENV, REWARD, TINY)
-    result = predictor.rollout(scenes, two_modes)
+    result = predictor.rollout(scenes, two_modes, "RL rollouts test")
+    assert "RL rollouts test: 100%|" in capsys.readouterr().err
     assert result.trajectories.shape == (5, 2, NUM_FUTURE, 2) and np.isfinite(result.trajectories).all()
     assert result.reward_terms.shape == (5, 2, max(TINY.key_steps), 3)
     assert (result.group[:, 0] == result.group[0, 0]).sum() == 4  # agents 0, 1, 2, 4 share a group

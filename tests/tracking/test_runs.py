@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from mlflow.tracking import MlflowClient
 
 from hybrid.tracking.runs import (
+    Recording,
     Tracker,
     TrackingUnavailable,
     aggregate_table,
@@ -117,8 +120,15 @@ def test_where_to_look_names_the_parent_the_ui_and_each_recording(tmp_path):
         pass
     tracker.close()
     recordings = recording_runs(tracker.client, tracker.experiment_id, tracker.parent.run_id)
-    assert recordings == {"transformer/seed0": run.run_id}
+    assert list(recordings) == ["transformer/seed0"] and recordings["transformer/seed0"].run_id == run.run_id
+    path = recordings["transformer/seed0"].local_path
+    assert path is not None and Path(path).read_text() == "rrd bytes"  # the artifact itself, where the store keeps it
     text = where_to_look(uri, "table", tracker.parent.run_id, recordings)
     assert f"parent run: {tracker.parent.run_id}" in text
     assert f"mlflow ui --workers 1 --backend-store-uri {uri}" in text
+    assert f"recording:  transformer/seed0 (run {run.run_id}): {recordings['transformer/seed0'].artifact_uri}" in text
+    assert f"rerun {path}\n" in text
     assert f"MLFLOW_TRACKING_URI={uri} mlflow artifacts download -r {run.run_id} -a rerun/rollouts.rrd" in text
+    server = Recording(run.run_id, "mlflow-artifacts:/1/abc/artifacts/rerun/rollouts.rrd")
+    assert server.local_path is None  # a server's artifact: downloaded, not opened in place
+    assert "rerun mlflow-artifacts" not in where_to_look("http://host:5000", "table", "p", {"r/seed0": server})

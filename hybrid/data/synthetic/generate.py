@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from tqdm import tqdm
 
+from hybrid.console import progress as console_progress
 from hybrid.data.config import SyntheticConfig
 from hybrid.data.describe import MIN_LANE_CHANGE_DISTANCE, lane_change_targets
 from hybrid.data.geometry import points_in_drivable_area
@@ -50,7 +50,7 @@ def generate_scenes(
     """`count` scenes; scene i is `generate_scene(..., scene_seed(seed, i))`, simulated in batches for speed."""
     seeds = [scene_seed(seed, i) for i in range(count)]
     scenes: list[Scene] = []
-    with tqdm(total=count, desc="synthetic scenes", disable=not progress) as bar:
+    with console_progress(desc=f"data: {count} synthetic scenes", total=count, unit="scene", enabled=progress) as bar:
         for start in range(0, count, SCENES_PER_CHUNK):
             scenes.extend(_generate(config, num_observed, num_future, dt, seeds[start : start + SCENES_PER_CHUNK]))
             bar.update(min(SCENES_PER_CHUNK, count - start))
