@@ -30,7 +30,7 @@ from hybrid.files import atomic_write, file_lock
 from hybrid.hashing import code_hash, config_hash
 from hybrid.rl.rollout import RLPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
-from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state
+from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state, run_name
 from hybrid.validation import ConfigError
 
 log = logging.getLogger(__name__)
@@ -165,9 +165,12 @@ class StageRunner:
             cfg = self.cfg
             untrained = RLPredictor.untrained(cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed)
             initial = self._evaluate_split(
-                run, "val_untrained", untrained.rollout(self.val, keys, "RL rollouts, untrained").prediction()
+                run,
+                "val_untrained",
+                untrained.rollout(self.val, keys, f"RL rollouts {row}, untrained").prediction(),
+                f"evaluation {row}, untrained",
             )
-            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts, trained")
+            rollout = self._rl_predictor(run).rollout(self.val, keys, f"RL rollouts {row}, trained")
             extra = {f"val_untrained_{k}": v for k, v in initial.items()}
             extra["val_goal_reach_rate"] = self._goal_reach(rollout.trajectories, keys)
             extra["val_subscene_pairs_together"] = rollout.share_pairs_together
@@ -185,7 +188,7 @@ class StageRunner:
         with self._row_run("hybrid") as run:
             dl = self._dl_predictor(run)
             keys = self._key_positions(dl, run)
-            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts")
+            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts hybrid")
             prediction = rollout.prediction()
             extra = {
                 "val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys),
@@ -236,6 +239,7 @@ class StageRunner:
                 out_dir=checkpoint.parent,
                 logger=mlflow_logger(self.tracker, run),
                 num_workers=cfg.data.num_workers,
+                label=f"DL {run_name(cfg.model.heterogeneity, cfg.seed)}",
             )
             tmp = checkpoint.with_suffix(".tmp")
             shutil.copyfile(best, tmp)
@@ -268,7 +272,7 @@ class StageRunner:
         if model.exists():
             log.info("RL stage: reusing %s", model)
         else:
-            log.info("RL stage: training PPO for %d agent-steps (progress below)", cfg.rl.total_timesteps)
+            log.info("RL stage: training PPO for %d agent-steps", cfg.rl.total_timesteps)
             started = time.perf_counter()
             trained = train_policy(
                 self.data.splits["train"],
@@ -280,6 +284,7 @@ class StageRunner:
                 seed=cfg.seed,
                 out_dir=model.parent,
                 log_metrics=run.log_metrics,
+                label=f"PPO {run_name(self._rl_row_name(), cfg.seed)}",
             )
             if trained != model:
                 trained.replace(model)
@@ -365,7 +370,8 @@ class StageRunner:
     ) -> None:
         if not np.isfinite(prediction.trajectories).all():
             raise NonFiniteResult(f"row {row}: the predictor produced non-finite positions; nothing was logged")
-        metrics = {f"{split}_{k}": v for k, v in self._evaluate_split(run, split, prediction).items()}
+        evaluated = self._evaluate_split(run, split, prediction, f"evaluation {row}")
+        metrics = {f"{split}_{k}": v for k, v in evaluated.items()}
         metrics.update(extra or {})
         metrics["data_skipped_files"] = float(len(self.data.skipped))
         bad = [k for k, v in metrics.items() if not np.isfinite(v)]
@@ -374,11 +380,13 @@ class StageRunner:
         run.log_metrics(metrics)
         self.results[row] = metrics
 
-    def _evaluate_split(self, run: Run, name: str, prediction: Prediction) -> dict[str, float]:
+    def _evaluate_split(
+        self, run: Run, name: str, prediction: Prediction, label: str = "evaluation"
+    ) -> dict[str, float]:
         """The means of `evaluate` on the split (`val` or `test`, by the prefix of `name`); its per-scene table
         is logged as `per_scene/<name>.parquet`, so that the report can pair two rows scene by scene."""
         scenes = self.data.splits[name.split("_")[0]]
-        means, table = evaluate_scenes(prediction, scenes, self.cfg.eval)
+        means, table = evaluate_scenes(prediction, scenes, self.cfg.eval, label)
         path = self._artifact_dir(run) / f"{name}.parquet"
         atomic_write(path, table.to_parquet(index=False))
         run.log_artifact(path, PER_SCENE_DIR)

@@ -17,8 +17,8 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy, MultiInputActorCriticPolicy
-from tqdm.auto import tqdm
 
+from hybrid.console import progress
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions, Prediction, joint_mode_order
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
@@ -123,7 +123,7 @@ class RLPredictor:
         group = np.full((count, num_modes), -1, np.int64)
         next_group, together, pairs = 0, 0, 0
         order = joint_mode_order(key_positions.probabilities)
-        bar = tqdm(total=num_modes * horizon, desc=label, unit="step", disable=label is None)
+        bar = progress(desc=label or "RL rollouts", total=num_modes * horizon, unit="step", enabled=label is not None)
         for rank in range(num_modes):
             pool = build_pool(scenes, key_positions, self.env_cfg, self.rl_cfg, ranks=[rank])
             together, pairs = together + int(pool.pairs_together.sum()), pairs + int(pool.pairs_total.sum())
