@@ -34,6 +34,39 @@ def test_local_graph_respects_radius_and_caps():
     assert features.lane_attr.shape[-1] == LANE_ATTRIBUTES
 
 
+def test_local_graph_keeps_exactly_the_nearest_neighbours_within_the_radius():
+    scene = make_scene(1, num_agents=12, num_roads=6)
+    radius, agent_cap, lane_cap = 20.0, 4, 10
+    features = featurise(scene, local_radius=radius, max_agent_neighbors=agent_cap, max_lane_neighbors=lane_cap)
+    targets = prediction_targets(scene)
+    origin = scene.agents.position[targets, scene.current_step].astype(np.float64)
+    heading = scene.agents.heading[targets, scene.current_step].astype(np.float64)
+    midpoints = (scene.lanes.centerline[:, 1:] + scene.lanes.centerline[:, :-1]).reshape(-1, 2) / 2
+    total_agents = total_lanes = 0
+    for i in range(len(targets)):
+        distance = np.linalg.norm(origin - origin[i], axis=-1)
+        others = [j for j in np.argsort(distance) if j != i and distance[j] <= radius]
+        kept = features.agent_neighbors[i][features.agent_neighbors[i] >= 0]
+        assert sorted(kept.tolist()) == sorted(others[:agent_cap]), i
+        total_agents += len(kept)
+        # each neighbour's pose in the centre's frame: rotate the world offset by minus the centre's heading
+        for slot in np.flatnonzero(features.agent_neighbors[i] >= 0):
+            j = features.agent_neighbors[i, slot]
+            dx, dy = origin[j] - origin[i]
+            c, s = np.cos(heading[i]), np.sin(heading[i])
+            relative = [
+                c * dx + s * dy,
+                -s * dx + c * dy,
+                np.cos(heading[j] - heading[i]),
+                np.sin(heading[j] - heading[i]),
+            ]
+            np.testing.assert_allclose(features.agent_edge[i, slot], relative, atol=1e-4)
+        lanes_within = int((np.linalg.norm(midpoints - origin[i], axis=-1) <= radius).sum())
+        assert features.lane_valid[i].sum() == min(lane_cap, lanes_within), i
+        total_lanes += lanes_within
+    assert total_agents > 0 and total_lanes > 0  # the scene exercises both graphs
+
+
 def test_features_do_not_depend_on_the_world_frame():
     scene = make_scene(2)
     moved = transform_scene(scene, angle=2.1, translation=(350.0, -120.0))

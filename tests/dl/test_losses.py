@@ -1,3 +1,5 @@
+import math
+
 import torch
 
 from hybrid.dl.losses import accuracy_sums, displacement_errors, trajectory_loss
@@ -21,18 +23,30 @@ def test_displacement_errors_use_the_last_valid_step():
     assert torch.allclose(ade, torch.tensor([[2.0]])) and torch.allclose(fde, torch.tensor([[3.0]]))
 
 
-def test_winner_is_the_closest_mode_and_hard_target_matches_it():
+def test_winner_criterion_and_mode_target_pick_the_right_mode():
+    # mode 0 is exact until a 3 m miss at the endpoint (ADE 0.6, FDE 3); mode 1 is 1 m off throughout
+    # (ADE 1, FDE 1): the ADE winner is mode 0, the endpoint winner mode 1
     future = torch.cumsum(torch.ones(3, 5, 2), dim=1)
-    output = two_mode_output(future, (2.0, 0.0))
+    offset = torch.zeros(3, 2, 5, 2)
+    offset[:, 0, -1, 1] = 3.0
+    offset[:, 1, :, 1] = 1.0
+    logits = torch.tensor([[1.0, -1.0]]).expand(3, 2)
+    output = ModelOutput(
+        location=(future[:, None] + offset).requires_grad_(), scale=torch.ones(3, 2, 5, 2), logits=logits
+    )
     valid = torch.ones(3, 5, dtype=torch.bool)
-    for criterion in ("endpoint", "ade"):
-        losses = trajectory_loss(output, future, valid, criterion, "hard")
-        # best mode 1 has zero error: NLL = 2 log 2 per step, CE of uniform logits = log 2
-        assert torch.isclose(losses["regression"], 2 * torch.log(torch.tensor(2.0)))
-        assert torch.isclose(losses["classification"], torch.log(torch.tensor(2.0)))
-    soft = trajectory_loss(output, future, valid, "endpoint", "soft")["classification"]
-    expected = -(torch.softmax(torch.tensor([-2.0, 0.0]), 0) * torch.log(torch.tensor([0.5, 0.5]))).sum()
-    assert torch.isclose(soft, expected)
+    log_p = torch.tensor([1.0, -1.0]) - math.log(math.exp(1.0) + math.exp(-1.0))
+    for criterion, winner, mean_error, errors in (("endpoint", 1, 1.0, [3.0, 1.0]), ("ade", 0, 0.6, [0.6, 1.0])):
+        hard = trajectory_loss(output, future, valid, criterion, "hard")
+        # Laplace NLL with unit scale: 2 log 2 + |error| per step, summed over x and y, averaged over steps
+        assert math.isclose(hard["regression"].item(), 2 * math.log(2.0) + mean_error, rel_tol=1e-6), criterion
+        assert math.isclose(hard["classification"].item(), -log_p[winner].item(), rel_tol=1e-6), criterion
+        assert math.isclose(
+            hard["loss"].item(), hard["regression"].item() + hard["classification"].item(), rel_tol=1e-6
+        )
+        soft = trajectory_loss(output, future, valid, criterion, "soft")["classification"]
+        target = torch.softmax(-torch.tensor(errors), 0)  # HiVT's soft target: softmax of the negative error
+        assert math.isclose(soft.item(), -(target * log_p).sum().item(), rel_tol=1e-6), criterion
 
 
 def test_agents_without_future_are_ignored():

@@ -16,7 +16,12 @@ def test_ground_truth_key_positions_extrapolate_invalid_steps():
     scene = road_scene()
     valid = scene.agents.valid.copy()
     valid[0, scene.current_step + 15 :] = False  # agent 0 vanishes after future step 14
-    agents = scene.agents.__class__(**{**scene.agents.__dict__, "valid": valid})
+    # what a track stores after it ends is garbage: only the extrapolation can give the straight line
+    position, velocity = scene.agents.position.copy(), scene.agents.velocity.copy()
+    position[0, scene.current_step + 15 :] = [-500.0, 900.0]
+    velocity[0, scene.current_step + 15 :] = [0.0, -30.0]
+    fields = {"valid": valid, "position": position, "velocity": velocity}
+    agents = scene.agents.__class__(**{**scene.agents.__dict__, **fields})
     scene = scene.__class__(**{**scene.__dict__, "agents": agents})
     keys = ground_truth_key_positions([scene], [10, 20, 30])
     assert keys.raw.shape == (5, 1, 3, 2) and keys.steps.tolist() == [10, 20, 30]
