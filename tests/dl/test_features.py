@@ -36,19 +36,18 @@ def test_local_graph_respects_radius_and_caps():
 
 def test_local_graph_keeps_exactly_the_nearest_neighbours_within_the_radius():
     scene = make_scene(1, num_agents=12, num_roads=6)
-    radius, agent_cap, lane_cap = 20.0, 4, 10
+    radius, agent_cap, lane_cap = 30.0, 4, 10
     features = featurise(scene, local_radius=radius, max_agent_neighbors=agent_cap, max_lane_neighbors=lane_cap)
     targets = prediction_targets(scene)
     origin = scene.agents.position[targets, scene.current_step].astype(np.float64)
     heading = scene.agents.heading[targets, scene.current_step].astype(np.float64)
     midpoints = (scene.lanes.centerline[:, 1:] + scene.lanes.centerline[:, :-1]).reshape(-1, 2) / 2
-    total_agents = total_lanes = 0
+    capped_agents = capped_lanes = 0
     for i in range(len(targets)):
         distance = np.linalg.norm(origin - origin[i], axis=-1)
         others = [j for j in np.argsort(distance) if j != i and distance[j] <= radius]
         kept = features.agent_neighbors[i][features.agent_neighbors[i] >= 0]
         assert sorted(kept.tolist()) == sorted(others[:agent_cap]), i
-        total_agents += len(kept)
         # each neighbour's pose in the centre's frame: rotate the world offset by minus the centre's heading
         for slot in np.flatnonzero(features.agent_neighbors[i] >= 0):
             j = features.agent_neighbors[i, slot]
@@ -61,10 +60,14 @@ def test_local_graph_keeps_exactly_the_nearest_neighbours_within_the_radius():
                 np.sin(heading[j] - heading[i]),
             ]
             np.testing.assert_allclose(features.agent_edge[i, slot], relative, atol=1e-4)
-        lanes_within = int((np.linalg.norm(midpoints - origin[i], axis=-1) <= radius).sum())
-        assert features.lane_valid[i].sum() == min(lane_cap, lanes_within), i
-        total_lanes += lanes_within
-    assert total_agents > 0 and total_lanes > 0  # the scene exercises both graphs
+        capped_agents += len(others) > agent_cap
+        lane_distance = np.sort(np.linalg.norm(midpoints - origin[i], axis=-1))
+        nearest_lanes = lane_distance[lane_distance <= radius][:lane_cap]
+        kept_lanes = np.linalg.norm(features.lane_edge[i, features.lane_valid[i], :2], axis=-1)
+        np.testing.assert_allclose(np.sort(kept_lanes), nearest_lanes, atol=1e-4, err_msg=str(i))
+        capped_lanes += (lane_distance <= radius).sum() > lane_cap
+    # the scene makes both caps bind for some centres and not for others
+    assert 0 < capped_agents < len(targets) and capped_lanes > 0
 
 
 def test_features_do_not_depend_on_the_world_frame():
