@@ -1,6 +1,7 @@
+import itertools
+
 import numpy as np
 import pytest
-from scipy.interpolate import CubicSpline
 
 from hybrid.eval.baselines import (
     ConstantVelocityPredictor,
@@ -120,7 +121,28 @@ def test_lane_following_without_a_map_or_against_the_lane_is_constant_velocity()
     )
 
 
-def test_spline_passes_through_the_key_positions_and_starts_at_the_current_velocity():
+def test_spline_reproduces_a_cubic_that_meets_its_boundary_conditions():
+    # p(t) = p0 + v0 t + c t^2 + d t^3 with p''(T) = 2c + 6dT = 0 at the last key T = 3 s: the clamped-start,
+    # natural-end spline through samples of p is p itself, and past T it goes straight on at p'(T)
+    steps, last = np.array([10, 20, 30]), 3.0
+    p0, v0, d = np.array([1.0, -2.0]), np.array([4.0, 0.5]), np.array([0.5, -0.2])
+    c = -3.0 * d * last
+
+    def cubic(t: np.ndarray) -> np.ndarray:
+        t = t[:, None]
+        return p0 + v0 * t + c * t**2 + d * t**3
+
+    keys = cubic(steps * DT)[None, None]
+    time = np.arange(1, 41) * DT
+    expected = cubic(np.minimum(time, last)) + (time - np.minimum(time, last))[:, None] * (
+        v0 + 2 * c * last + 3 * d * last**2
+    )
+    trajectories = spline_through_key_positions(p0[None], v0[None], keys, steps, 40, DT)
+    np.testing.assert_allclose(trajectories[0, 0], expected, atol=1e-9)
+
+
+def test_spline_is_a_twice_differentiable_piecewise_cubic_with_clamped_start_and_natural_end():
+    # these conditions define the spline uniquely; each piece is recovered from its samples by an exact cubic fit
     rng = np.random.default_rng(1)
     n, k, steps = 3, 2, np.array([10, 20, 30])
     position, velocity = rng.normal(size=(n, 2)), rng.normal(scale=5.0, size=(n, 2))
@@ -128,13 +150,23 @@ def test_spline_passes_through_the_key_positions_and_starts_at_the_current_veloc
     trajectories = spline_through_key_positions(position, velocity, keys, steps, NUM_FUTURE, DT)
     assert trajectories.shape == (n, k, NUM_FUTURE, 2)
     np.testing.assert_allclose(trajectories[:, :, steps - 1], keys, atol=1e-9)
+    time = np.arange(NUM_FUTURE + 1) * DT
+    knots = np.concatenate([[0], steps])
     for i in range(n):
         for m in range(k):
-            knots = np.concatenate([[0.0], steps * DT])
-            values = np.concatenate([position[i][None], keys[i, m]])
-            reference = CubicSpline(knots, values, bc_type=((1, velocity[i]), (2, np.zeros(2))))
-            np.testing.assert_allclose(trajectories[i, m], reference(np.arange(1, 31) * DT), atol=1e-9)
-            np.testing.assert_allclose(reference(0.0, 1), velocity[i], atol=1e-9)
+            path = np.concatenate([position[i][None], trajectories[i, m]])  # [F + 1, 2], step 0 = now
+            for axis in range(2):
+                pieces = []
+                for lo, hi in itertools.pairwise(knots):
+                    coefficients, residual, *_ = np.polyfit(time[lo : hi + 1], path[lo : hi + 1, axis], 3, full=True)
+                    assert residual.sum() < 1e-12  # a cubic on each interval
+                    pieces.append(np.poly1d(coefficients))
+                assert np.polyder(pieces[0])(0.0) == pytest.approx(velocity[i, axis], abs=1e-6)  # clamped start
+                assert np.polyder(pieces[-1], 2)(time[knots[-1]]) == pytest.approx(0.0, abs=1e-6)  # natural end
+                for left, right, knot in zip(pieces[:-1], pieces[1:], knots[1:-1], strict=True):
+                    for order in (1, 2):  # continuous slope and curvature at the inner keys
+                        slopes = np.polyder(left, order)(time[knot]), np.polyder(right, order)(time[knot])
+                        assert slopes[0] == pytest.approx(slopes[1], abs=1e-5)
 
 
 def test_spline_continues_straight_past_the_last_key():
