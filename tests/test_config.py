@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
 
 from hybrid.config import register_configs, to_config
 
@@ -37,11 +38,35 @@ def _compose(*overrides: str, hydra: bool = False):
         "row",
     ],
 )
-def test_every_group_option_composes_and_validates(group):
+def test_every_group_option_composes_and_sets_its_values(group):
+    # the default profile comes after the groups in conf/config.yaml's defaults list, so its values win
+    later = group not in ("profile", "row", "ablation")
+    applied_later = _leaves(OmegaConf.to_container(OmegaConf.load(CONF / "profile" / "default.yaml"))) if later else {}
     for option in sorted((CONF / group).glob("*.yaml")):
         extra = ["data.root=/some/where"] if group == "data" and option.stem != "synthetic" else []
         config = to_config(_compose(f"{group}={option.stem}", *extra))
-        assert config is not None
+        global_package = option.read_text().startswith("# @package _global_")
+        set_here = _leaves(OmegaConf.to_container(OmegaConf.load(option)))
+        if not global_package:
+            set_here = {(group, *path): value for path, value in set_here.items()}
+        assert set_here, f"{option} sets nothing"
+        for path, value in set_here.items():
+            if path[0] == "defaults" or value == "???" or (isinstance(value, str) and "${" in value):
+                continue  # the defaults list, a required key given above, an interpolation
+            value = applied_later.get(path, value)
+            node = config
+            for key in path:
+                node = node[key] if isinstance(node, dict) else getattr(node, key)
+            expected = value if not isinstance(value, list) else list(value)
+            actual = list(node) if isinstance(node, tuple | list) else node
+            assert actual == expected, f"{option}: {'.'.join(map(str, path))} = {actual!r}, the yaml says {value!r}"
+
+
+def _leaves(tree: object, prefix: tuple = ()) -> dict[tuple, object]:
+    """Every leaf of a yaml tree by its key path (lists are leaves)."""
+    if not isinstance(tree, dict):
+        return {prefix: tree}
+    return {path: value for key, child in tree.items() for path, value in _leaves(child, (*prefix, key)).items()}
 
 
 def test_rows_set_what_the_table_varies():
@@ -67,22 +92,19 @@ def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
 
 
 @pytest.mark.parametrize(
-    ("ablation", "stage", "rows"),
+    ("ablation", "stage", "params"),
     [
-        ("dl_table", "dl", "none,type_attr,dir_attr_type_stack,type_attr_dir_stack"),
-        ("rl_table", "rl", "vanilla,vanilla_kin,transformer,transformer_kin"),
-        ("main_table", "hybrid", None),
-        ("reward_weights", "rl", None),
+        ("dl_table", "dl", {"row": "none,type_attr,dir_attr_type_stack,type_attr_dir_stack", "seed": "0,1,2"}),
+        ("rl_table", "rl", {"row": "vanilla,vanilla_kin,transformer,transformer_kin", "seed": "0,1,2"}),
+        ("main_table", "hybrid", {"seed": "0,1,2"}),
+        ("reward_weights", "rl", {"reward": "accuracy,paper,safety", "reward.alpha": "0.5,0.6,0.8,1.0"}),
     ],
 )
-def test_ablations_are_sweeps(ablation, stage, rows):
+def test_ablations_are_sweeps(ablation, stage, params):
     cfg = _compose(f"ablation={ablation}", hydra=True)
     assert cfg.hydra.mode.name == "MULTIRUN"
     assert cfg.stage.name == stage and cfg.tracking.ablation == ablation and cfg.tracking.experiment == ablation
-    params = cfg.hydra.sweeper.params
-    if rows:
-        assert params.row == rows and params.seed == "0,1,2"
-    assert len(params) >= 1
+    assert OmegaConf.to_container(cfg.hydra.sweeper.params) == params
 
 
 @pytest.mark.parametrize(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 from pathlib import Path
 
@@ -37,6 +38,12 @@ def runs(workspace: Path, experiment: str, **tags: str):
     filters = " and ".join(f"tags.{k} = '{v}'" for k, v in tags.items()) or None
     found_runs = client.search_runs([found.experiment_id], filter_string=filters, max_results=1000)
     return client, [r for r in found_runs if "row" in r.data.tags]  # row runs only, not the sweep's parent
+
+
+def skipped_rows(result: subprocess.CompletedProcess) -> list[str]:
+    """The row of every "skipping" line of a command's console, once per line."""
+    marker = re.compile(r"row (\S+): a finished run with the same config exists; skipping")
+    return [m.group(1) for m in marker.finditer(result.stdout + result.stderr)]
 
 
 def test_baseline_on_synthetic_logs_both_rows_under_one_parent(workspace):
@@ -117,13 +124,17 @@ def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):
     local = client.download_artifacts(paper_row.info.run_id, "rerun/rollouts.rrd", str(workspace))
     entities = {str(chunk.entity_path) for chunk in rr.chunk.RrdReader(local).stream()}
     assert any(e.endswith("/rl/agents") for e in entities) and any(e.endswith("/map/centerlines") for e in entities)
+    # within the sweep, the spline reference ran once and the three later jobs skipped it
+    assert skipped_rows(result) == ["spline"] * 3
 
-
-def test_rerunning_a_finished_sweep_skips_every_row(workspace):
-    result = train(
+    # rerunning the finished sweep skips each of its 4 jobs' 2 rows and logs no new row run
+    again = train(
         workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900
     )
-    assert result.stderr.count("skipping") >= 4 or result.stdout.count("skipping") >= 4
+    policies = ["vanilla", "vanilla_kin", "transformer", "transformer_kin"]
+    assert sorted(skipped_rows(again)) == sorted([*policies, *["spline"] * 4])
+    _, after = runs(workspace, "rl_table", ablation="rl_table")
+    assert sorted(r.info.run_id for r in after) == sorted(r.info.run_id for r in found)
 
 
 def test_dl_table_sweep_logs_four_variants(workspace):
