@@ -50,6 +50,13 @@ def test_vec_env_contract_reset_step_and_auto_reset():
 def test_seeded_packing_is_reproducible_and_fills_every_slot():
     first, second = _env([road_scene()], 10, True, seed=7), _env([road_scene()], 10, True, seed=7)
     np.testing.assert_array_equal(first.reset()["motion"], second.reset()["motion"])
+
+    def packings(env, resets: int = 4) -> list[list[int]]:
+        return [(env.reset(), env.slot_pool.tolist())[1] for _ in range(resets)]
+
+    assert packings(first) == packings(second)
+    # another seed draws other packings: the seed is what decides them
+    assert packings(_env([road_scene()], 10, True, seed=8)) != packings(_env([road_scene()], 10, True, seed=7))
     assert len(first.slot_group) == 10 and (first.pool.num_agents[first.slot_pool] > first.slot_member).all()
 
 

@@ -102,6 +102,8 @@ def test_untrained_predictor_is_seeded_and_map_free_safe():
     a, b = first.predict(scenes, keys), second.predict(scenes, keys)
     assert a.trajectories.shape == (6, 1, NUM_FUTURE, 2) and np.isfinite(a.trajectories).all()
     np.testing.assert_array_equal(a.trajectories, b.trajectories)
+    other = RLPredictor.untrained(PolicyConfig(), ENV, REWARD, TINY, seed=4).predict(scenes, keys)
+    assert np.abs(other.trajectories - a.trajectories).max() > 0.1  # the seed draws the initial weights
 
 
 @pytest.mark.slow
