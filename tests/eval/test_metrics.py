@@ -152,3 +152,15 @@ def test_a_sudden_stop_breaks_the_acceleration_limit():
 def test_curvature_is_ignored_at_walking_pace():
     zigzag = np.stack([np.arange(1, 31) * 0.05, 0.02 * (np.arange(1, 31) % 2)], axis=-1)  # 0.5 m/s
     assert feasible(zigzag, [0.5, 0.0])
+
+
+def test_goal_reach_rate_counts_key_positions_within_the_radius_at_their_step():
+    # one agent, two modes, four future steps, keys at the 1-based steps 2 and 4
+    trajectories = np.array([[[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]], np.zeros((4, 2))]])
+    keys = np.array([[[[0.5, 1.8], [3.0, 2.5]], [[0.0, 2.0], [5.0, 0.0]]]])
+    # distances at steps 2 and 4: mode 0 sqrt(0.25 + 3.24) = 1.87 and 2.5; mode 1 exactly 2.0 and 5.0
+    # (at step 3 instead of 2, mode 0's first key would be 2.34 away)
+    steps = np.array([2, 4])
+    assert metrics.goal_reach_rate(trajectories, keys, steps, radius=2.0) == 0.5  # 1.87 and the boundary 2.0
+    assert metrics.goal_reach_rate(trajectories, keys, steps, radius=2.6) == 0.75
+    assert metrics.goal_reach_rate(trajectories, keys, steps, radius=1.0) == 0.0

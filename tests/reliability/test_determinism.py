@@ -73,17 +73,27 @@ def val_metrics(results: Results) -> dict[str, dict[str, float]]:
 
 
 @pytest.mark.parametrize(
-    "stage",
+    ("stage", "check_other_seed"),
     [
-        pytest.param(["stage=rl", "stage.rows=[rl]", "policy=mlp", *TINY_RL], id="rl"),
+        # the RL row also runs with another training seed on the same data: the seed must change what it learns
+        pytest.param(["stage=rl", "stage.rows=[rl]", "policy=mlp", *TINY_RL], True, id="rl"),
         # the dl row is the DL stage's own metric; the hybrid row depends on the DL and the RL stage
         pytest.param(
-            ["stage=hybrid", "stage.rows=[dl,hybrid]", "trainer.max_epochs=1", "policy=mlp", *TINY_RL], id="dl+hybrid"
+            ["stage=hybrid", "stage.rows=[dl,hybrid]", "trainer.max_epochs=1", "policy=mlp", *TINY_RL],
+            False,
+            id="dl+hybrid",
         ),
     ],
 )
-def test_same_seed_gives_identical_val_metrics(tmp_path: Path, sqlite_uri: str, stage: list[str]):
+def test_same_seed_gives_identical_val_metrics(
+    tmp_path: Path, sqlite_uri: str, stage: list[str], check_other_seed: bool
+):
     first = run_in_process(tmp_path / "first", sqlite_uri, *stage)  # one store: rows are never skipped here
     second = run_in_process(tmp_path / "second", sqlite_uri, *stage)  # trained again from scratch: nothing is reused
     assert val_metrics(first) == val_metrics(second)
     assert all(np.isfinite(v) for metrics in val_metrics(first).values() for v in metrics.values())
+    if check_other_seed:  # data.seed stays 0: only the training seed differs
+        other = run_in_process(tmp_path / "other", sqlite_uri, *stage, "seed=1")
+        assert val_metrics(other).keys() == val_metrics(first).keys()
+        for row, metrics in val_metrics(first).items():
+            assert val_metrics(other)[row]["val_minADE"] != metrics["val_minADE"], row

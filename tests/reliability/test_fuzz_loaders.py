@@ -11,7 +11,6 @@ import json
 import shutil
 import subprocess
 import tempfile
-import time
 from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -472,7 +471,6 @@ def test_damaged_cache_is_rejected_then_rebuilt_identically(cached_scenes: Path,
 
 # ---- invalid config: rejected before any work starts ------------------------------------------------
 def test_invalid_config_fails_fast_naming_the_key(tmp_path: Path):
-    started = time.perf_counter()
     result = subprocess.run(
         train_command(tmp_path, "profile=smoke", "reward.alpha=2"),
         cwd=tmp_path,
@@ -481,11 +479,10 @@ def test_invalid_config_fails_fast_naming_the_key(tmp_path: Path):
         text=True,
         timeout=120,
     )
-    elapsed = time.perf_counter() - started
     assert result.returncode != 0
     assert "reward.alpha" in result.stderr, result.stderr[-2000:]
-    assert not (tmp_path / "data").exists() and not (tmp_path / "stages").exists()  # no work started
-    assert elapsed < 60, f"took {elapsed:.0f} s to reject a bad value"
+    # rejected before any work (timing belongs to benchmarks): only Hydra's run folder, no data, stages or store
+    assert {p.name for p in tmp_path.iterdir()} <= {"outputs"}, sorted(p.name for p in tmp_path.iterdir())
 
 
 # ---- inputs av2's own parser mishandles: each rejection says what is wrong, in words -----------------

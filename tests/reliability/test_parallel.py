@@ -4,7 +4,6 @@ stops the CLI before any work starts."""
 
 from __future__ import annotations
 
-import time
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
@@ -81,11 +80,10 @@ def test_parallel_jobs_lose_and_duplicate_nothing(tmp_path: Path, store: str):
 
 @pytest.mark.parametrize("multirun", [False, True], ids=["run", "multirun"])
 def test_unreachable_server_stops_the_cli_before_any_work(tmp_path: Path, multirun: bool):
-    started = time.monotonic()
     result = run_train(tmp_path, f"http://127.0.0.1:{free_port()}", "stage=baseline", *TINY, multirun=multirun)
-    elapsed = time.monotonic() - started
     assert result.returncode == 4, result.stderr[-2000:]
     assert "unreachable" in result.stderr and "Traceback" not in result.stderr, result.stderr[-2000:]
     assert result.stderr.count("hybrid.train: error:") == 1, result.stderr[-2000:]
     assert not (tmp_path / "data").exists() and not (tmp_path / "stages").exists()
-    assert elapsed < 60, f"took {elapsed:.0f} s to notice"
+    # stopped before any work (timing belongs to benchmarks): nothing but Hydra's own output folder was written
+    assert {p.name for p in tmp_path.iterdir()} <= {"outputs"}, sorted(p.name for p in tmp_path.iterdir())
