@@ -146,3 +146,27 @@ def test_both_vehicle_models_track_the_true_future_with_zero_action(kinematics):
     for _ in range(10):
         env.step(np.zeros((1, 2), np.float32))
     np.testing.assert_allclose(env.last_positions[0], [20.0, 0.0], atol=1e-3)
+
+
+def test_reward_weights_each_term_then_mixes_own_and_group_mean():
+    # unequal weights and α, and a collision distance at which the road scene's agents collide, so a swapped
+    # weight, a missing term or a mean over the wrong agents changes the reward
+    weights = {"goal": 0.3, "smooth": 0.7, "collision": 0.9}
+    alpha = 0.25
+    cfg = RewardConfig(w_goal=weights["goal"], w_smooth=weights["smooth"], w_collision=weights["collision"])
+    cfg = RewardConfig(**{**cfg.__dict__, "alpha": alpha, "d_collision": 1.5})
+    env = _env([road_scene()], reward_cfg=cfg)
+    env.reset()
+    groups = env.slot_group
+    assert np.bincount(groups).max() >= 3  # several agents in one group
+    rng = np.random.default_rng(2)
+    seen_collision = False
+    for _ in range(5):
+        _, reward, _, infos = env.step(rng.uniform(-1, 1, (env.num_envs, 2)).astype(np.float32))
+        own = np.array([sum(weights[name] * info[name] for name in weights) for info in infos])
+        group_mean = np.array([own[groups == g].mean() for g in groups])
+        np.testing.assert_allclose(reward, alpha * own + (1 - alpha) * group_mean, rtol=1e-5, atol=1e-6)
+        terms = np.array([[info[name] for name in weights] for info in infos])
+        assert (terms[:, :2] != 0).all()
+        seen_collision |= bool((terms[:, 2] != 0).any() and (terms[:, 2] == 0).any())
+    assert seen_collision  # some agents collide and others do not
