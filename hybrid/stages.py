@@ -22,15 +22,15 @@ from hybrid.data.scene import Scene
 from hybrid.data.sources import LoadedData, load_splits
 from hybrid.errors import UserError
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor, SplinePredictor
-from hybrid.eval.evaluate import evaluate
+from hybrid.eval.evaluate import evaluate_scenes
 from hybrid.eval.figures import draw_dl_vs_hybrid
 from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
-from hybrid.files import file_lock
+from hybrid.files import atomic_write, file_lock
 from hybrid.hashing import code_hash, config_hash
 from hybrid.rl.rollout import RLPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
-from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state
+from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state, run_name
 from hybrid.validation import ConfigError
 
 log = logging.getLogger(__name__)
@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 Results = dict[str, dict[str, float]]
 # rows that read nothing of the job's model, policy or reward: one run per sweep and seed serves every job
 REFERENCE_ROWS = ("cv", "lane_follow", "spline")
+PER_SCENE_DIR = "per_scene"  # artifact folder of the per-scene tables (`hybrid.eval.evaluate.evaluate_scenes`)
 
 
 class NonFiniteResult(UserError):
@@ -163,10 +164,13 @@ class StageRunner:
             keys = self._ground_truth_keys()
             cfg = self.cfg
             untrained = RLPredictor.untrained(cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed)
-            initial = evaluate(
-                untrained.rollout(self.val, keys, "RL rollouts, untrained").prediction(), self.val, cfg.eval
+            initial = self._evaluate_split(
+                run,
+                "val_untrained",
+                untrained.rollout(self.val, keys, f"RL rollouts {row}, untrained").prediction(),
+                f"evaluation {row}, untrained",
             )
-            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts, trained")
+            rollout = self._rl_predictor(run).rollout(self.val, keys, f"RL rollouts {row}, trained")
             extra = {f"val_untrained_{k}": v for k, v in initial.items()}
             extra["val_goal_reach_rate"] = self._goal_reach(rollout.trajectories, keys)
             self._evaluate(run, row, rollout.prediction(), extra)
@@ -183,7 +187,7 @@ class StageRunner:
         with self._row_run("hybrid") as run:
             dl = self._dl_predictor(run)
             keys = self._key_positions(dl, run)
-            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts")
+            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts hybrid")
             prediction = rollout.prediction()
             self._evaluate(
                 run, "hybrid", prediction, {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
@@ -232,6 +236,7 @@ class StageRunner:
                 out_dir=checkpoint.parent,
                 logger=mlflow_logger(self.tracker, run),
                 num_workers=cfg.data.num_workers,
+                label=f"DL {run_name(cfg.model.heterogeneity, cfg.seed)}",
             )
             tmp = checkpoint.with_suffix(".tmp")
             shutil.copyfile(best, tmp)
@@ -264,7 +269,7 @@ class StageRunner:
         if model.exists():
             log.info("RL stage: reusing %s", model)
         else:
-            log.info("RL stage: training PPO for %d agent-steps (progress below)", cfg.rl.total_timesteps)
+            log.info("RL stage: training PPO for %d agent-steps", cfg.rl.total_timesteps)
             started = time.perf_counter()
             trained = train_policy(
                 self.data.splits["train"],
@@ -276,6 +281,7 @@ class StageRunner:
                 seed=cfg.seed,
                 out_dir=model.parent,
                 log_metrics=run.log_metrics,
+                label=f"PPO {run_name(self._rl_row_name(), cfg.seed)}",
             )
             if trained != model:
                 trained.replace(model)
@@ -351,10 +357,18 @@ class StageRunner:
                 run.log_artifact(path, "dataset_card")
             yield run
 
-    def _evaluate(self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None) -> None:
+    def _evaluate(
+        self,
+        run: Run,
+        row: str,
+        prediction: Prediction,
+        extra: dict[str, float] | None = None,
+        split: str = "val",
+    ) -> None:
         if not np.isfinite(prediction.trajectories).all():
             raise NonFiniteResult(f"row {row}: the predictor produced non-finite positions; nothing was logged")
-        metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval).items()}
+        evaluated = self._evaluate_split(run, split, prediction, f"evaluation {row}")
+        metrics = {f"{split}_{k}": v for k, v in evaluated.items()}
         metrics.update(extra or {})
         metrics["data_skipped_files"] = float(len(self.data.skipped))
         bad = [k for k, v in metrics.items() if not np.isfinite(v)]
@@ -362,6 +376,18 @@ class StageRunner:
             raise NonFiniteResult(f"row {row}: non-finite metrics {bad}; nothing was logged")
         run.log_metrics(metrics)
         self.results[row] = metrics
+
+    def _evaluate_split(
+        self, run: Run, name: str, prediction: Prediction, label: str = "evaluation"
+    ) -> dict[str, float]:
+        """The means of `evaluate` on the split (`val` or `test`, by the prefix of `name`); its per-scene table
+        is logged as `per_scene/<name>.parquet`, so that the report can pair two rows scene by scene."""
+        scenes = self.data.splits[name.split("_")[0]]
+        means, table = evaluate_scenes(prediction, scenes, self.cfg.eval, label)
+        path = self._artifact_dir(run) / f"{name}.parquet"
+        atomic_write(path, table.to_parquet(index=False))
+        run.log_artifact(path, PER_SCENE_DIR)
+        return means
 
 
 def run_stage(cfg: Config, config_yaml: str, tracker: Tracker) -> Results:
