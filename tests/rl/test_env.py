@@ -50,6 +50,13 @@ def test_vec_env_contract_reset_step_and_auto_reset():
 def test_seeded_packing_is_reproducible_and_fills_every_slot():
     first, second = _env([road_scene()], 10, True, seed=7), _env([road_scene()], 10, True, seed=7)
     np.testing.assert_array_equal(first.reset()["motion"], second.reset()["motion"])
+
+    def packings(env, resets: int = 4) -> list[list[int]]:
+        return [(env.reset(), env.slot_pool.tolist())[1] for _ in range(resets)]
+
+    assert packings(first) == packings(second)
+    # another seed draws other packings: the seed is what decides them
+    assert packings(_env([road_scene()], 10, True, seed=8)) != packings(_env([road_scene()], 10, True, seed=7))
     assert len(first.slot_group) == 10 and (first.pool.num_agents[first.slot_pool] > first.slot_member).all()
 
 
@@ -158,3 +165,27 @@ def test_a_group_larger_than_the_observation_shows_each_agent_its_nearest_mates(
     assert (observation["agents_mask"] == 1.0).all()
     # every agent observes lane 0, the group lane nearest its own start and keys
     np.testing.assert_allclose(observation["lanes"][:, 0, :, 2], 1.0, atol=1e-5)  # traffic direction along +x
+
+
+def test_reward_weights_each_term_then_mixes_own_and_group_mean():
+    # unequal weights and α, and a collision distance at which the road scene's agents collide, so a swapped
+    # weight, a missing term or a mean over the wrong agents changes the reward
+    weights = {"goal": 0.3, "smooth": 0.7, "collision": 0.9}
+    alpha = 0.25
+    cfg = RewardConfig(w_goal=weights["goal"], w_smooth=weights["smooth"], w_collision=weights["collision"])
+    cfg = RewardConfig(**{**cfg.__dict__, "alpha": alpha, "d_collision": 1.5})
+    env = _env([road_scene()], reward_cfg=cfg)
+    env.reset()
+    groups = env.slot_group
+    assert np.bincount(groups).max() >= 3  # several agents in one group
+    rng = np.random.default_rng(2)
+    seen_collision = False
+    for _ in range(5):
+        _, reward, _, infos = env.step(rng.uniform(-1, 1, (env.num_envs, 2)).astype(np.float32))
+        own = np.array([sum(weights[name] * info[name] for name in weights) for info in infos])
+        group_mean = np.array([own[groups == g].mean() for g in groups])
+        np.testing.assert_allclose(reward, alpha * own + (1 - alpha) * group_mean, rtol=1e-5, atol=1e-6)
+        terms = np.array([[info[name] for name in weights] for info in infos])
+        assert (terms[:, :2] != 0).all()
+        seen_collision |= bool((terms[:, 2] != 0).any() and (terms[:, 2] == 0).any())
+    assert seen_collision  # some agents collide and others do not
