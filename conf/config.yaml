@@ -1,5 +1,5 @@
 # The root of the config tree. Groups mirror the package: data/ ↔ hybrid/data, model/ and trainer/ ↔ hybrid/dl,
-# policy/ env/ reward/ rl/ ↔ hybrid/rl, eval/ ↔ hybrid/eval, tracking/ ↔ hybrid/tracking, predict/ ↔ hybrid/predict.py.
+# policy/ env/ reward/ rl/ tracker/ ↔ hybrid/rl, eval/ ↔ hybrid/eval, tracking/ ↔ hybrid/tracking, predict/ ↔ hybrid/predict.py.
 defaults:
   - base_config
   - data: synthetic
@@ -9,6 +9,7 @@ defaults:
   - env: kinematic
   - reward: paper
   - rl: ppo
+  - tracker: pure_pursuit
   - eval: argoverse
   - stage: hybrid
   - tracking: mlflow

@@ -11,11 +11,11 @@ from omegaconf import DictConfig, OmegaConf
 from hybrid.data.config import DataConfig
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.eval.config import EvalConfig
-from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.validation import check_choice, check_range
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
-ROWS = ("cv", "lane_follow", "dl", "dl_spline", "hybrid", "rl", "spline")
+ROWS = ("cv", "lane_follow", "dl", "dl_spline", "dl_tracker", "hybrid", "rl", "spline", "tracker")
 
 
 @dataclass
@@ -63,6 +63,7 @@ class Config:
     env: EnvConfig = field(default_factory=EnvConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     rl: RLConfig = field(default_factory=RLConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     stage: StageConfig = field(default_factory=StageConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)

@@ -64,6 +64,24 @@ class EnvConfig:
 
 
 @dataclass
+class TrackerConfig:
+    """The non-learned reference `tracker` (hybrid/rl/tracker.py): pure pursuit + proportional speed control."""
+
+    lookahead_steps: int = 8  # the pure-pursuit point is the key path's position this many steps ahead
+    min_lookahead: float = 2.0  # m, the lookahead distance never shrinks below this (slow agents)
+    speed_gain: float = 1.0  # 1/s, extra speed per metre of along-track lag behind the key path
+    # m/s^2, the steering never asks more of the tyres: with env.max_speed_increment's 6 m/s^2 the combined
+    # acceleration stays below eval.max_acceleration (8 m/s^2), so tracked trajectories are feasible by construction
+    max_lateral_acceleration: float = 5.0
+
+    def __post_init__(self) -> None:
+        check_range("tracker.lookahead_steps", self.lookahead_steps, 1, 1000)
+        check_range("tracker.min_lookahead", self.min_lookahead, 0.1, 100.0)
+        check_range("tracker.speed_gain", self.speed_gain, 0.0, 100.0)
+        check_range("tracker.max_lateral_acceleration", self.max_lateral_acceleration, 0.1, 100.0)
+
+
+@dataclass
 class RewardConfig:
     w_goal: float = 0.6
     w_smooth: float = 0.1

@@ -158,7 +158,9 @@ class SubSceneVecEnv(VecEnv):
 
     `shuffle=True` (training) draws a random packing at every reset; `shuffle=False` (rollouts) lays
     the pool out in order and needs `num_envs` = the pool's agent count, so every agent is simulated
-    exactly once per episode. After each step `last_positions` [S, 2], `last_velocities` [S, 2] and
+    exactly once per episode. `state` (the vehicles after `t` steps) and `key_path` [S, H, 2] (where each
+    agent should be after each step: linear in time from its start through its keys) are what
+    `hybrid.rl.tracker.KeyTracker.act` reads. After each step `last_positions` [S, 2], `last_velocities` [S, 2] and
     `last_terms` [S, 3] (goal, smooth, collision, before weighting) hold what happened, before any auto-reset.
     """
 
@@ -229,8 +231,10 @@ class SubSceneVecEnv(VecEnv):
         self.boundary_start = pool.boundary_start[record]
         self.boundary_end = pool.boundary_end[record]
         self.boundary_valid = pool.boundary_valid[record]
+        # the time-aware key path: where each agent should be after each step (the tracker follows it)
+        self.key_path = rewards.goal_path(pool.start_position[record, member], self.keys, self.key_steps)
         if self.reward_cfg.goal_form == "interpolated":
-            self.goal_centre = rewards.goal_path(pool.start_position[record, member], self.keys, self.key_steps)
+            self.goal_centre = self.key_path
         else:
             self.goal_centre = self.keys[:, self.goal_of_step]  # [S, H, 2] the current key at each step
         self.state = vehicle.initial_state(

@@ -7,6 +7,7 @@ continued at the final velocity up to the scene's `num_future` steps.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -19,11 +20,12 @@ from tqdm.auto import tqdm
 
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions, Prediction
-from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv, action_space, observation_space
 from hybrid.rl.policy import policy_kwargs
 from hybrid.rl.pool import build_pool
 from hybrid.rl.ppo import scene_dt
+from hybrid.rl.tracker import KeyTracker
 
 _POLICY_CHUNK = 2048  # slots per policy forward, bounds the attention temporaries
 
@@ -108,46 +110,84 @@ class RLPredictor:
     def rollout(self, scenes: list[Scene], key_positions: KeyPositions, label: str | None = None) -> RolloutResult:
         """Every mode of every agent driven by the policy; with a `label`, a progress bar of that name
         counts the simulated steps (modes × horizon)."""
-        futures = {scene.num_future for scene in scenes}
-        if len(futures) != 1:
-            raise ValueError(f"scenes mix horizons num_future = {sorted(futures)}; a Prediction needs one")
-        num_future, dt = futures.pop(), scene_dt(scenes)
-        count, num_modes = key_positions.calibrated.shape[:2]
-        horizon = int(np.max(self.rl_cfg.key_steps))
-        positions = np.full((count, num_modes, horizon, 2), np.nan, np.float32)
-        terms = np.zeros((count, num_modes, horizon, len(REWARD_TERMS)), np.float32)
-        velocity = np.zeros((count, num_modes, 2), np.float32)
-        group = np.full((count, num_modes), -1, np.int64)
-        next_group = 0
-        bar = tqdm(total=num_modes * horizon, desc=label, unit="step", disable=label is None)
-        for mode in range(num_modes):
-            pool = build_pool(scenes, key_positions, self.env_cfg, self.rl_cfg, modes=[mode])
-            num_slots = int(pool.num_agents.sum())
-            env = SubSceneVecEnv(
-                pool, self.env_cfg, self.reward_cfg, self.rl_cfg.key_steps, dt, num_slots, seed=0, shuffle=False
-            )
-            observation = env.reset()
-            rows = pool.rows[env.slot_pool, env.slot_member]
-            group[rows, mode] = next_group + env.slot_group
-            next_group += env.num_groups
-            for step in range(horizon):
-                observation, _, _, _ = env.step(self.act(observation))
-                positions[rows, mode, step] = env.last_positions
-                terms[rows, mode, step] = env.last_terms
-                bar.update()
-            velocity[rows, mode] = env.last_velocities
-        bar.close()
-        if np.isnan(positions).any():
-            raise ValueError("some key-position rows were not simulated (their scene index is out of range)")
-        extra = np.arange(1, num_future - horizon + 1, dtype=np.float32) * dt
-        continued = positions[:, :, -1:] + extra[None, None, :, None] * velocity[:, :, None]
-        trajectories = np.concatenate([positions, continued], axis=2)[:, :, :num_future]
-        return RolloutResult(
-            trajectories=trajectories,
-            positions=positions,
-            reward_terms=terms,
-            group=group,
-            probabilities=key_positions.probabilities,
-            scene_index=key_positions.scene_index,
-            agent_index=key_positions.agent_index,
+        return simulate(
+            scenes, key_positions, self.env_cfg, self.reward_cfg, self.rl_cfg, lambda _, obs: self.act(obs), label
         )
+
+
+class TrackerPredictor:
+    """The non-learned reference: every agent driven by `KeyTracker` through the same env and rollout as the
+    policy (rows `tracker` on ground-truth keys, `dl_tracker` on calibrated DL keys)."""
+
+    name = "tracker"
+
+    def __init__(self, tracker_cfg: TrackerConfig, env_cfg: EnvConfig, reward_cfg: RewardConfig, rl_cfg: RLConfig):
+        self.tracker_cfg, self.env_cfg, self.reward_cfg, self.rl_cfg = tracker_cfg, env_cfg, reward_cfg, rl_cfg
+
+    def predict(self, scenes: list[Scene], key_positions: KeyPositions) -> Prediction:
+        return self.rollout(scenes, key_positions).prediction()
+
+    def rollout(self, scenes: list[Scene], key_positions: KeyPositions, label: str | None = None) -> RolloutResult:
+        tracker = KeyTracker(self.env_cfg, self.tracker_cfg, scene_dt(scenes))
+
+        def act(env: SubSceneVecEnv, _: dict[str, np.ndarray]) -> np.ndarray:
+            return tracker.act(env.state, env.key_path, env.t)
+
+        return simulate(scenes, key_positions, self.env_cfg, self.reward_cfg, self.rl_cfg, act, label)
+
+
+Actor = Callable[[SubSceneVecEnv, dict[str, np.ndarray]], np.ndarray]
+
+
+def simulate(
+    scenes: list[Scene],
+    key_positions: KeyPositions,
+    env_cfg: EnvConfig,
+    reward_cfg: RewardConfig,
+    rl_cfg: RLConfig,
+    act: Actor,
+    label: str | None = None,
+) -> RolloutResult:
+    """Every mode of every agent driven by `act(env, observation)` -> actions [S, 2]; with a `label`, a
+    progress bar of that name counts the simulated steps (modes × horizon)."""
+    futures = {scene.num_future for scene in scenes}
+    if len(futures) != 1:
+        raise ValueError(f"scenes mix horizons num_future = {sorted(futures)}; a Prediction needs one")
+    num_future, dt = futures.pop(), scene_dt(scenes)
+    count, num_modes = key_positions.calibrated.shape[:2]
+    horizon = int(np.max(rl_cfg.key_steps))
+    positions = np.full((count, num_modes, horizon, 2), np.nan, np.float32)
+    terms = np.zeros((count, num_modes, horizon, len(REWARD_TERMS)), np.float32)
+    velocity = np.zeros((count, num_modes, 2), np.float32)
+    group = np.full((count, num_modes), -1, np.int64)
+    next_group = 0
+    bar = tqdm(total=num_modes * horizon, desc=label, unit="step", disable=label is None)
+    for mode in range(num_modes):
+        pool = build_pool(scenes, key_positions, env_cfg, rl_cfg, modes=[mode])
+        num_slots = int(pool.num_agents.sum())
+        env = SubSceneVecEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, dt, num_slots, seed=0, shuffle=False)
+        observation = env.reset()
+        rows = pool.rows[env.slot_pool, env.slot_member]
+        group[rows, mode] = next_group + env.slot_group
+        next_group += env.num_groups
+        for step in range(horizon):
+            observation, _, _, _ = env.step(act(env, observation))
+            positions[rows, mode, step] = env.last_positions
+            terms[rows, mode, step] = env.last_terms
+            bar.update()
+        velocity[rows, mode] = env.last_velocities
+    bar.close()
+    if np.isnan(positions).any():
+        raise ValueError("some key-position rows were not simulated (their scene index is out of range)")
+    extra = np.arange(1, num_future - horizon + 1, dtype=np.float32) * dt
+    continued = positions[:, :, -1:] + extra[None, None, :, None] * velocity[:, :, None]
+    trajectories = np.concatenate([positions, continued], axis=2)[:, :, :num_future]
+    return RolloutResult(
+        trajectories=trajectories,
+        positions=positions,
+        reward_terms=terms,
+        group=group,
+        probabilities=key_positions.probabilities,
+        scene_index=key_positions.scene_index,
+        agent_index=key_positions.agent_index,
+    )
