@@ -1,5 +1,6 @@
 # Table 3 of the paper: vanilla vs Transformer PPO, with and without the kinematic model (val sub-scenes from
-# ground-truth key positions). `spline` is our non-learned reference through the same key positions.
+# ground-truth key positions). `spline` and `tracker` are our non-learned references through the same key positions:
+# a cubic spline, and pure pursuit + speed control on the env's own bicycle model and bounds.
 name: rl_table
 title: "Table 3: the RL stage (sub-scenes from ground-truth key positions)"
 experiment: rl_table
@@ -21,3 +22,4 @@ rows:
     label: Transformer-PPO + kinematics (paper's)
     paper: {minADE: 0.19, minFDE: 0.43}
   - {key: spline, label: Cubic spline through the key positions (reference)}
+  - {key: tracker, label: Kinematic tracker along the key positions (reference)}

@@ -28,7 +28,7 @@ from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
 from hybrid.files import file_lock
 from hybrid.hashing import code_hash, config_hash
-from hybrid.rl.rollout import RLPredictor
+from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state
 from hybrid.validation import ConfigError
@@ -37,7 +37,8 @@ log = logging.getLogger(__name__)
 
 Results = dict[str, dict[str, float]]
 # rows that read nothing of the job's model, policy or reward: one run per sweep and seed serves every job
-REFERENCE_ROWS = ("cv", "lane_follow", "spline")
+# (the tracker reads the env, but always the kinematic one: see StageRunner._tracker_env)
+REFERENCE_ROWS = ("cv", "lane_follow", "spline", "tracker")
 
 
 class NonFiniteResult(UserError):
@@ -125,6 +126,10 @@ class StageRunner:
             return config_hash(*common, cfg.model.num_modes)[:KEY_LENGTH]
         if kind == "spline":
             return config_hash(*common, cfg.rl.key_steps)[:KEY_LENGTH]
+        if kind == "tracker":  # the env's bicycle model and bounds, the sub-scene settings, the tracker's own
+            rl = cfg.rl
+            subscenes = (rl.key_steps, rl.interaction_radius, rl.lane_radius, rl.lane_heading_tolerance)
+            return config_hash(*common, self._tracker_env(), cfg.tracker, subscenes)[:KEY_LENGTH]
         return None
 
     def _row_name(self, kind: str) -> str:
@@ -156,6 +161,29 @@ class StageRunner:
         with self._row_run("dl_spline") as run:
             keys = self._key_positions(self._dl_predictor(run), run)
             self._evaluate(run, "dl_spline", SplinePredictor(keys).predict(self.val))
+
+    def _row_dl_tracker(self) -> None:
+        with self._row_run("dl_tracker") as run:
+            keys = self._key_positions(self._dl_predictor(run), run)
+            rollout = self._tracker().rollout(self.val, keys, "tracker rollouts")
+            extra = {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
+            self._evaluate(run, "dl_tracker", rollout.prediction(), extra)
+
+    def _row_tracker(self) -> None:
+        with self._row_run("tracker") as run:
+            keys = self._ground_truth_keys()
+            rollout = self._tracker().rollout(self.val, keys, "tracker rollouts")
+            extra = {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
+            self._evaluate(run, "tracker", rollout.prediction(), extra)
+
+    def _tracker_env(self):
+        """The tracker drives the bicycle model whatever the job's env: in a Table 3 sweep the point-mass
+        jobs share the kinematic jobs' one tracker run."""
+        return dataclasses.replace(self.cfg.env, kinematics=True)
+
+    def _tracker(self) -> TrackerPredictor:
+        cfg = self.cfg
+        return TrackerPredictor(cfg.tracker, self._tracker_env(), cfg.reward, cfg.rl)
 
     def _row_rl(self) -> None:
         row = self._rl_row_name()

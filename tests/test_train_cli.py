@@ -97,9 +97,9 @@ def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):
     )
     client, found = runs(workspace, "rl_table", ablation="rl_table")
     names = sorted(r.info.run_name for r in found)
-    # the spline reference reads no policy: one run serves the sweep's four jobs
+    # the spline and tracker references read no policy: one run of each serves the sweep's four jobs
     assert names == sorted(
-        f"{row}/seed0" for row in ("vanilla", "vanilla_kin", "transformer", "transformer_kin", "spline")
+        f"{row}/seed0" for row in ("vanilla", "vanilla_kin", "transformer", "transformer_kin", "spline", "tracker")
     )
     parents = {r.data.tags["mlflow.parentRunId"] for r in found}
     assert len(parents) == 1  # every child under the sweep's one parent
@@ -144,7 +144,7 @@ def test_default_command_runs_the_hybrid_stage_with_a_recording(workspace):
     assert "hybrid" in result.stdout
     client, found = runs(workspace, "hybrid", stage="hybrid")
     rows = {r.data.tags["row"]: r for r in found}
-    assert set(rows) == {"cv", "lane_follow", "dl", "dl_spline", "hybrid"}
+    assert set(rows) == {"cv", "lane_follow", "dl", "dl_spline", "dl_tracker", "hybrid"}
     hybrid = rows["hybrid"]
     assert VAL_KEYS | {"val_DAC", "val_goal_reach_rate"} <= set(hybrid.data.metrics)
     local = client.download_artifacts(hybrid.info.run_id, "rerun/rollouts.rrd", str(workspace / "hybrid"))

@@ -16,11 +16,8 @@ from scipy.interpolate import CubicSpline
 
 from hybrid.data.geometry import project_to_polylines
 from hybrid.data.scene import NO_LANE, Scene
+from hybrid.data.state import MIN_DIRECTION_SPEED, VELOCITY_WINDOW, start_states
 from hybrid.eval.prediction import KeyPositions, Prediction, prediction_targets
-
-# Below this speed the direction of a velocity estimated from noisy positions is meaningless, so
-# the direction of motion falls back to the tracked heading.
-MIN_DIRECTION_SPEED = 0.5  # m/s
 
 
 @dataclass(frozen=True)
@@ -34,66 +31,32 @@ class AgentStates:
     direction: np.ndarray  # [N, 2] unit vector of motion
     num_future: int
     dt: float
+    velocity_time: np.ndarray  # [N] s before the current step (<= 0) that `velocity` refers to
 
     @property
     def speed(self) -> np.ndarray:
         return np.linalg.norm(self.velocity, axis=-1)
 
 
-def estimate_velocity(positions: np.ndarray, valid: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares slope of position over time, per agent, from `[N, W, 2]` and `[N, W]`.
-
-    A line fit over a short window averages out position noise that a last-step difference
-    would turn into m/s of velocity noise. Returns `(velocity [N, 2], fitted [N] bool)`; agents
-    with fewer than two valid positions in the window are not fitted (velocity zero).
-    """
-    weight = valid.astype(np.float64)
-    count = weight.sum(axis=1)
-    time = np.arange(positions.shape[1]) * dt
-    safe_count = np.maximum(count, 1.0)
-    mean_time = (weight * time).sum(axis=1) / safe_count
-    mean_position = (weight[..., None] * positions).sum(axis=1) / safe_count[:, None]
-    centred_time = (time - mean_time[:, None]) * weight
-    variance = (centred_time * (time - mean_time[:, None])).sum(axis=1)
-    covariance = (centred_time[..., None] * (positions - mean_position[:, None])).sum(axis=1)
-    fitted = (count >= 2) & (variance > 0)
-    velocity = np.where(fitted[:, None], covariance / np.where(fitted, variance, 1.0)[:, None], 0.0)
-    return velocity, fitted
-
-
 def agent_states(
-    scenes: list[Scene], scene_index: np.ndarray, agent_index: np.ndarray, velocity_window: int = 5
+    scenes: list[Scene], scene_index: np.ndarray, agent_index: np.ndarray, velocity_window: int = VELOCITY_WINDOW
 ) -> AgentStates:
-    """Current position, robust velocity and direction of motion of the given agents.
-
-    The velocity is fitted over the last `velocity_window` observed steps; where fewer than two
-    of them are valid, the scene's own velocity at the current step is used instead.
-    """
+    """Current position, robust velocity and direction of motion of the given agents: the shared
+    estimate of `hybrid.data.state.start_states`, which the RL env starts its vehicles from too."""
     num_future, dt = _common_horizon(scenes)
     rows = len(scene_index)
     position, velocity, direction = np.zeros((rows, 2)), np.zeros((rows, 2)), np.zeros((rows, 2))
+    velocity_time = np.zeros(rows)
     for s, scene_rows in enumerate(rows_by_scene(scene_index, len(scenes))):
-        scene, agents, now = scenes[s], agent_index[scene_rows], scenes[s].current_step
-        if not scene.agents.valid[agents, now].all():
-            raise ValueError(f"scene {scene.scene_id}: an agent to predict is unobserved at the current step")
-        window = slice(max(now + 1 - velocity_window, 0), now + 1)
-        fitted_velocity, fitted = estimate_velocity(
-            scene.agents.position[agents, window], scene.agents.valid[agents, window], scene.dt
-        )
-        own_velocity = np.where(fitted[:, None], fitted_velocity, scene.agents.velocity[agents, now])
-        heading = scene.agents.heading[agents, now]
-        speed = np.linalg.norm(own_velocity, axis=-1, keepdims=True)
-        position[scene_rows] = scene.agents.position[agents, now]
-        velocity[scene_rows] = own_velocity
-        direction[scene_rows] = np.where(
-            speed >= MIN_DIRECTION_SPEED,
-            own_velocity / np.maximum(speed, 1e-9),
-            np.stack([np.cos(heading), np.sin(heading)], axis=-1),
-        )
-    return AgentStates(scene_index, agent_index, position, velocity, direction, num_future, dt)
+        state = start_states(scenes[s], agent_index[scene_rows], velocity_window)
+        position[scene_rows] = state.position
+        velocity[scene_rows] = state.velocity
+        direction[scene_rows] = np.stack([np.cos(state.heading), np.sin(state.heading)], axis=-1)
+        velocity_time[scene_rows] = state.time
+    return AgentStates(scene_index, agent_index, position, velocity, direction, num_future, dt, velocity_time)
 
 
-def current_states(scenes: list[Scene], velocity_window: int = 5) -> AgentStates:
+def current_states(scenes: list[Scene], velocity_window: int = VELOCITY_WINDOW) -> AgentStates:
     """The states of every prediction target (`prediction_targets`) of the scenes."""
     targets = [prediction_targets(scene) for scene in scenes]
     scene_index = np.concatenate([np.full(len(t), s, np.int64) for s, t in enumerate(targets)])
@@ -142,7 +105,7 @@ class ConstantVelocityPredictor:
         num_modes: int = 6,
         speed_factors: tuple[float, ...] = (1.0, 1.0, 1.0, 0.75, 1.3, 0.5),
         accelerations: tuple[float, ...] = (0.0, -3.0, 2.0, 0.0, 0.0, 0.0),
-        velocity_window: int = 5,
+        velocity_window: int = VELOCITY_WINDOW,
     ) -> None:
         if len(speed_factors) != len(accelerations):
             raise ValueError(f"{len(speed_factors)} speed_factors but {len(accelerations)} accelerations")
@@ -181,7 +144,7 @@ class LaneFollowingPredictor:
         num_modes: int = 6,
         search_radius: float = 3.0,
         max_heading_error: float = np.pi / 4,
-        velocity_window: int = 5,
+        velocity_window: int = VELOCITY_WINDOW,
     ) -> None:
         self.num_modes = num_modes
         self.search_radius = search_radius
@@ -307,7 +270,9 @@ class SplinePredictor:
     has to beat it to earn its cost. The probabilities are those of the key positions.
     """
 
-    def __init__(self, key_positions: KeyPositions, calibrated: bool = True, velocity_window: int = 5) -> None:
+    def __init__(
+        self, key_positions: KeyPositions, calibrated: bool = True, velocity_window: int = VELOCITY_WINDOW
+    ) -> None:
         self.key_positions = key_positions
         self.calibrated = calibrated
         self.velocity_window = velocity_window

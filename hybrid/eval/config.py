@@ -12,9 +12,13 @@ class EvalConfig:
     miss_threshold: float = 2.0  # m, MR
     collision_distance: float = 1.0  # m, scene collision rate
     max_curvature: float = 0.3  # 1/m, kinematic feasibility
-    max_acceleration: float = 8.0  # m/s^2, kinematic feasibility
-    min_curvature_speed: float = 1.0  # m/s, below this the heading is noise and curvature is not checked
-    velocity_window: int = 5  # observed steps the starting velocity of the feasibility check is fitted over
+    # m/s^2, kinematic feasibility: about 1 g, what a passenger car's tyres give (the synthetic drivers brake at up
+    # to 9 m/s^2; with 8 the noise-free ground truth itself failed 6% of the time)
+    max_acceleration: float = 9.8
+    min_curvature_speed: float = 2.0  # m/s, below this the heading is noise and curvature is not checked
+    # steps the feasibility check differences positions over (0.5 s at 10 Hz): observation noise of 0.05 m
+    # differenced at one step is ~12 m/s^2 of acceleration noise; over 5 steps ~0.5 m/s^2
+    feasibility_stride: int = 5
     dac_agents: str = "all"  # all | focal (argoverse-api scores DAC on the focal agent only)
 
     def __post_init__(self) -> None:
@@ -23,5 +27,5 @@ class EvalConfig:
         check_range("eval.max_curvature", self.max_curvature, 0.0)
         check_range("eval.max_acceleration", self.max_acceleration, 0.0)
         check_range("eval.min_curvature_speed", self.min_curvature_speed, 0.0)
-        check_range("eval.velocity_window", self.velocity_window, 1)
+        check_range("eval.feasibility_stride", self.feasibility_stride, 1, 100)
         check_choice("eval.dac_agents", self.dac_agents, ("all", "focal"))

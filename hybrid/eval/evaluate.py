@@ -22,10 +22,10 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
       `cfg.collision_distance` at the same step (see `metrics.collision_rate`); absent when no
       scene has two predicted agents.
     - feasible_rate: share of all predicted trajectories (every agent, every mode) that pass
-      `metrics.kinematic_feasibility`, starting from the velocity fitted over the last
-      `cfg.velocity_window` observed positions (`baselines.agent_states`): a source whose velocity
-      is a last-step difference of noisy positions (AV1) would otherwise fail smooth predictions
-      at their first step for noise alone.
+      `metrics.kinematic_feasibility` with positions differenced over `cfg.feasibility_stride` steps,
+      starting from the shared current-state estimate (`hybrid.data.state.start_states`, the one the
+      baselines and the RL env start from): the handover from the observation is judged against the
+      state the predictors were given, and neither it nor the path is failed for observation noise.
 
     Raises ValueError when a focal agent observed at the current step has no prediction, when the
     prediction does not fit the scenes, or when there is no focal agent to score.
@@ -62,7 +62,7 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
     collision_rate = metrics.collision_rate(top1_per_scene, cfg.collision_distance)
     if collision_rate is not None:
         results["collision_rate"] = collision_rate
-    states = agent_states(scenes, prediction.scene_index, prediction.agent_index, cfg.velocity_window)
+    states = agent_states(scenes, prediction.scene_index, prediction.agent_index)
     feasible = metrics.kinematic_feasibility(
         prediction.trajectories,
         states.position,
@@ -71,6 +71,8 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
         max_curvature=cfg.max_curvature,
         max_acceleration=cfg.max_acceleration,
         min_curvature_speed=cfg.min_curvature_speed,
+        stride=cfg.feasibility_stride,
+        velocity_time=states.velocity_time,
     )
     results["feasible_rate"] = float(feasible.mean())
     return results

@@ -114,28 +114,45 @@ def kinematic_feasibility(
     max_curvature: float,
     max_acceleration: float,
     min_curvature_speed: float,
+    stride: int = 1,
+    velocity_time: np.ndarray | None = None,
 ) -> np.ndarray:
     """Which trajectories `[N, K, F, 2]` a vehicle could drive: a bool `[N, K]`.
 
-    Velocities are backward differences at `dt`, starting from the observed current position and
-    velocity `[N, 2]`, so a jump at the first predicted step counts too. A trajectory is feasible
-    when the magnitude of every acceleration (longitudinal and lateral together) stays at or below
-    `max_acceleration` and the curvature (heading change per metre travelled) stays at or below
-    `max_curvature`. Curvature is ignored where the speed is below `min_curvature_speed`, where the
-    heading of a near-standstill is noise.
+    Velocities are differences over `stride` steps (`stride` = 1: backward differences at `dt`) of the
+    path that starts at the current position `[N, 2]`; each refers to the middle of its window. The first
+    one is compared with the start velocity `[N, 2]`, which refers to `velocity_time` `[N]` (s, <= 0,
+    default 0: the current step), so a jump at the handover from the observation counts too. Accelerations
+    are velocity differences `stride` steps apart over the time between them; a trajectory is feasible when
+    the magnitude of every acceleration (longitudinal and lateral together) stays at or below
+    `max_acceleration` and every curvature (heading change per metre travelled between the same pairs)
+    at or below `max_curvature`. Curvature is ignored where either speed is below `min_curvature_speed`,
+    where the heading of a near-standstill is noise. Differencing over `stride` steps divides the noise
+    of positions by about `stride` in velocity and `stride`² in acceleration: with the 0.05 m observation
+    noise of the synthetic data, backward differences at 0.1 s put about 12 m/s² of noise on every
+    acceleration of the ground truth itself.
     """
-    n, k = trajectories.shape[:2]
+    n, k, num_future = trajectories.shape[:3]
+    stride = max(1, min(stride, num_future))
     start = np.broadcast_to(current_position[:, None, None, :], (n, k, 1, 2))
     path = np.concatenate([start, trajectories], axis=2)  # [N, K, F + 1, 2]
-    initial_velocity = np.broadcast_to(current_velocity[:, None, None, :], (n, k, 1, 2))
-    velocity = np.concatenate([initial_velocity, np.diff(path, axis=2) / dt], axis=2)  # [N, K, F + 1, 2]
-    acceleration = np.linalg.norm(np.diff(velocity, axis=2), axis=-1) / dt  # [N, K, F]
+    window = (path[:, :, stride:] - path[:, :, :-stride]) / (stride * dt)  # [N, K, F + 1 - stride, 2]
+    window_time = (np.arange(stride, num_future + 1) - stride / 2) * dt
+    start_time = np.zeros(n) if velocity_time is None else np.asarray(velocity_time, np.float64)
+    initial = np.broadcast_to(current_velocity[:, None, None, :], (n, k, 1, 2))
+    # pairs (earlier, later): the start velocity and the first window, then windows `stride` apart
+    earlier = np.concatenate([initial, window[:, :, :-stride]], axis=2)
+    later = np.concatenate([window[:, :, :1], window[:, :, stride:]], axis=2)
+    gap = np.concatenate(
+        [(window_time[0] - start_time)[:, None], np.full((n, later.shape[2] - 1), stride * dt)], axis=1
+    )[:, None]  # [N, 1, pairs]
+    acceleration = np.linalg.norm(later - earlier, axis=-1) / gap
 
-    speed = np.linalg.norm(velocity, axis=-1)
-    heading = np.arctan2(velocity[..., 1], velocity[..., 0])
-    turn = np.abs((np.diff(heading, axis=2) + np.pi) % (2 * np.pi) - np.pi)  # wrapped to [0, pi]
-    travelled = 0.5 * (speed[..., 1:] + speed[..., :-1]) * dt
-    moving = (speed[..., 1:] >= min_curvature_speed) & (speed[..., :-1] >= min_curvature_speed)
+    speed_earlier, speed_later = np.linalg.norm(earlier, axis=-1), np.linalg.norm(later, axis=-1)
+    turn = np.arctan2(earlier[..., 1], earlier[..., 0]) - np.arctan2(later[..., 1], later[..., 0])
+    turn = np.abs((turn + np.pi) % (2 * np.pi) - np.pi)  # wrapped to [0, pi]
+    travelled = 0.5 * (speed_earlier + speed_later) * gap
+    moving = (speed_earlier >= min_curvature_speed) & (speed_later >= min_curvature_speed)
     curvature = np.where(moving, turn / np.maximum(travelled, 1e-9), 0.0)
     return (acceleration <= max_acceleration).all(axis=2) & (curvature <= max_curvature).all(axis=2)
 

@@ -42,10 +42,13 @@ class PolicyConfig:
 class EnvConfig:
     kinematics: bool = True  # bicycle model; false: holonomic point mass (Table 3)
     wheelbase: float = 2.8
-    max_steer: float = 0.6  # rad
+    # rad: tan(0.69) / 2.8 m = 0.295 1/m, inside eval.max_curvature (0.3)
+    max_steer: float = 0.69
     max_steer_increment: float = 0.1  # rad per step
     max_speed: float = 30.0  # m/s
-    max_speed_increment: float = 0.6  # m/s per step
+    # m/s per step: 9 m/s^2 at 10 Hz, the synthetic drivers' hardest braking, inside eval.max_acceleration (9.8);
+    # 0.6 (6 m/s^2) could not follow 20% of the focal futures
+    max_speed_increment: float = 0.9
     max_agents: int = 8  # agents per simulated group (sub-scenes are merged up to this size)
     points_per_lane: int = 8  # lane nodes kept per lane (evenly resampled from the scene's P points)
     max_lanes: int = 8  # lanes per group observation (nearest lanes first)
@@ -67,18 +70,21 @@ class EnvConfig:
 class TrackerConfig:
     """The non-learned reference `tracker` (hybrid/rl/tracker.py): pure pursuit + proportional speed control."""
 
-    lookahead_steps: int = 8  # the pure-pursuit point is the key path's position this many steps ahead
+    lookahead_steps: int = 6  # the pure-pursuit point is the key path's position this many steps ahead
     min_lookahead: float = 2.0  # m, the lookahead distance never shrinks below this (slow agents)
-    speed_gain: float = 1.0  # 1/s, extra speed per metre of along-track lag behind the key path
-    # m/s^2, the steering never asks more of the tyres: with env.max_speed_increment's 6 m/s^2 the combined
-    # acceleration stays below eval.max_acceleration (8 m/s^2), so tracked trajectories are feasible by construction
-    max_lateral_acceleration: float = 5.0
+    speed_gain: float = 4.0  # 1/s, extra speed per metre of along-track lag behind the key path
+    # m/s^2, the steering never asks more of the tyres than this (v² tan δ / L)
+    max_lateral_acceleration: float = 4.0
+    # m/s^2, longitudinal and lateral together (a friction circle), inside eval.max_acceleration (9.8): with the
+    # env's curvature bound inside eval.max_curvature, tracked trajectories are feasible by construction
+    max_acceleration: float = 9.0
 
     def __post_init__(self) -> None:
         check_range("tracker.lookahead_steps", self.lookahead_steps, 1, 1000)
         check_range("tracker.min_lookahead", self.min_lookahead, 0.1, 100.0)
         check_range("tracker.speed_gain", self.speed_gain, 0.0, 100.0)
-        check_range("tracker.max_lateral_acceleration", self.max_lateral_acceleration, 0.1, 100.0)
+        check_range("tracker.max_acceleration", self.max_acceleration, 0.1, 100.0)
+        check_range("tracker.max_lateral_acceleration", self.max_lateral_acceleration, 0.1, self.max_acceleration)
 
 
 @dataclass

@@ -15,6 +15,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from hybrid.data.scene import NO_LANE, Scene, TrafficLight
+from hybrid.data.state import start_states
 from hybrid.eval.prediction import KeyPositions
 from hybrid.rl.config import EnvConfig, RLConfig
 from hybrid.rl.subscene import divide, partition
@@ -118,8 +119,8 @@ def _group_record(
     max_lanes = cfg.max_lanes
     count = len(agents)
     current = scene.current_step
-    position = scene.agents.position[agents, current]
-    heading = scene.agents.heading[agents, current]
+    start = start_states(scene, agents)  # the estimate the metric's handover check starts from too
+    position, heading = start.position.astype(np.float32), start.heading.astype(np.float32)
 
     def pad_agents(values: np.ndarray, fill: float = 0.0) -> np.ndarray:
         out = np.full((max_agents, *values.shape[1:]), fill, values.dtype)
@@ -130,7 +131,7 @@ def _group_record(
         "num_agents": np.int64(count),
         "start_position": pad_agents(position),
         "start_heading": pad_agents(heading),
-        "start_velocity": pad_agents(scene.agents.velocity[agents, current]),
+        "start_velocity": pad_agents(start.velocity.astype(np.float32)),
         "start_yaw_rate": pad_agents(_yaw_rate(scene, agents)),
         "key_positions": pad_agents(keys.astype(np.float32)),
         "reference": np.array([position[0, 0], position[0, 1], heading[0]], np.float32),

@@ -2,10 +2,11 @@
 
 It drives the env's own bicycle model (`hybrid.rl.vehicle.bicycle_step`) with the env's own action, so a
 tracked trajectory obeys everything the env enforces, and it stays inside the feasibility limits by
-construction: the speed command never changes speed by more than `env.max_speed_increment` per step, and
-the steering command keeps the lateral acceleration v²·tan(δ)/L at or below
-`tracker.max_lateral_acceleration` (combined with the longitudinal bound, below `eval.max_acceleration`)
-and the curvature tan(δ)/L at or below tan(`env.max_steer`)/L.
+construction: the steering command keeps the lateral acceleration v²·tan(δ)/L at or below
+`tracker.max_lateral_acceleration`, the speed command keeps longitudinal and lateral acceleration together
+at or below `tracker.max_acceleration` (and the speed change at or below `env.max_speed_increment` per
+step), and the curvature tan(δ)/L stays at or below tan(`env.max_steer`)/L; with the env's bounds inside
+the metric's (`conf/env/kinematic.yaml`) that is inside `eval.max_acceleration` and `eval.max_curvature`.
 
 The path it tracks is the time-aware key path of the env (`SubSceneVecEnv.key_path`): where the agent
 should be after each episode step, linear in time from its start through its key positions at their key
@@ -63,4 +64,11 @@ class KeyTracker:
         allowed_speed = np.sqrt(cfg.max_lateral_acceleration / reached_curvature)
         capped = np.minimum(next_speed, allowed_speed)
         speed_action = np.clip((capped - state.speed) / env.max_speed_increment, -1.0, speed_action)
+        # the friction circle: what the turn leaves of `max_acceleration` bounds the speed change (twice: the
+        # second pass sees the lateral acceleration at the speed the first one allowed)
+        for _ in range(2):
+            speed = np.clip(state.speed + speed_action * env.max_speed_increment, 0.0, env.max_speed)
+            lateral = speed**2 * reached_curvature
+            room = np.sqrt(np.maximum(cfg.max_acceleration**2 - lateral**2, 0.0)) * dt / env.max_speed_increment
+            speed_action = np.clip(speed_action, -room, room)
         return np.stack([steer_action, speed_action], axis=-1).astype(np.float32)

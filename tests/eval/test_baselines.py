@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
+from hybrid.data.state import estimate_velocity
 from hybrid.eval.baselines import (
     ConstantVelocityPredictor,
     LaneFollowingPredictor,
     SplinePredictor,
-    estimate_velocity,
     spline_through_key_positions,
     travelled_distance,
 )

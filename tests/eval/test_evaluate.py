@@ -106,11 +106,16 @@ def test_bad_predictions_are_refused_with_a_reason():
 
 def test_constant_velocity_speed_variants_jump_speed_and_are_flagged_infeasible():
     scene = make_scene(three_agent_tracks(), NUM_OBSERVED, DT, focal=[True, False, False])
-    results = evaluate(ConstantVelocityPredictor().predict([scene]), [scene], EvalConfig())
-    # speed factors (1, 0.75, 1.3, 0.5) of modes 0, 3, 4, 5 jump from speed v to f * v within 0.1 s: feasible only while
-    # |1 - f| * v / 0.1 <= 8 m/s^2; the braking (3 m/s^2) and speeding-up (2 m/s^2) profiles pass
+    cfg = EvalConfig(max_acceleration=4.0)
+    results = evaluate(ConstantVelocityPredictor().predict([scene]), [scene], cfg)
+    # speed factors (1, 0.75, 1.3, 0.5) of modes 0, 3, 4, 5 jump from speed v to f * v at the handover. The start
+    # velocity (fitted over 5 steps) refers to 2 steps before now, the first window's velocity to the middle of
+    # the first `feasibility_stride` steps: feasible only while |1 - f| * v / gap <= 4 m/s^2; the braking
+    # (3 m/s^2) and speeding-up (2 m/s^2) profiles pass
+    gap = 2 * DT + cfg.feasibility_stride * DT / 2
     speeds, factors = np.array([5.0, 4.0, 3.0]), np.array([1.0, 0.75, 1.3, 0.5])
-    jumps_ok = (np.abs(1 - factors)[None] * speeds[:, None] / DT <= 8.0).sum()
+    jumps_ok = (np.abs(1 - factors)[None] * speeds[:, None] / gap <= cfg.max_acceleration).sum()
+    assert jumps_ok == 10  # the case is not trivial: some jumps pass, some fail
     assert results["feasible_rate"] == pytest.approx((jumps_ok + 2 * 3) / 18)
     assert results["brier_minFDE"] == pytest.approx(results["minFDE"] + (1 - 1 / 6) ** 2, abs=1e-4)
 
@@ -118,5 +123,5 @@ def test_constant_velocity_speed_variants_jump_speed_and_are_flagged_infeasible(
 def test_bad_eval_config_values_name_their_key():
     with pytest.raises(ConfigError, match=r"eval\.dac_agents"):
         EvalConfig(dac_agents="some")
-    with pytest.raises(ConfigError, match=r"eval\.velocity_window"):
-        EvalConfig(velocity_window=0)
+    with pytest.raises(ConfigError, match=r"eval\.feasibility_stride"):
+        EvalConfig(feasibility_stride=0)

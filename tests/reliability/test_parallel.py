@@ -59,15 +59,15 @@ def test_parallel_jobs_lose_and_duplicate_nothing(tmp_path: Path, store: str):
     assert len({run.data.tags["pid"] for run in children}) == 2  # two worker processes did the work
     assert not experiment_runs(store, "Default")
 
-    # one run per (row, seed), the spline reference included: the parallel job that reaches it second
+    # one run per (row, seed), the spline and tracker references included: the parallel job that reaches one second
     # waits on the row's lock, then finds the first one's run
     runs_per_row = Counter((run.data.tags["row"], run.data.tags["seed"]) for run in children)
-    assert runs_per_row == {(row, str(seed)): 1 for row in (*ROWS, "spline") for seed in SEEDS}, runs_per_row
+    assert runs_per_row == {(row, str(seed)): 1 for row in (*ROWS, "spline", "tracker") for seed in SEEDS}, runs_per_row
     assert {run.info.status for run in children} == {"FINISHED"}
 
     client = MlflowClient(store)
     for run in children:
-        if run.data.tags["row"] == "spline":
+        if run.data.tags["row"] in ("spline", "tracker"):
             assert {"val_minADE", "val_goal_reach_rate"} <= set(run.data.metrics)
             continue
         assert set(run.data.metrics) >= RL_METRICS, RL_METRICS - set(run.data.metrics)
