@@ -48,7 +48,9 @@ def test_rows_set_what_the_table_varies():
     vanilla = to_config(_compose("row=vanilla"))
     assert (vanilla.policy.name, vanilla.env.kinematics, vanilla.row_name) == ("mlp", False, "vanilla")
     paper = to_config(_compose("row=transformer_kin"))
-    assert (paper.policy.name, paper.env.kinematics) == ("transformer", True)
+    assert (paper.policy.name, paper.env.kinematics, paper.policy.context) == ("transformer", True, "lanes")
+    ours = to_config(_compose("row=transformer_kin_agents"))
+    assert (ours.policy.name, ours.env.kinematics, ours.policy.context) == ("transformer", True, "lanes_agents")
     assert to_config(_compose("row=dir_attr_type_stack")).model.heterogeneity == "dir_attr_type_stack"
 
 
@@ -59,6 +61,8 @@ def test_rows_set_what_the_table_varies():
         ("lane_follow", "baseline", ["lane_follow"]),
         ("dl", "dl", ["dl"]),
         ("hybrid", "hybrid", ["hybrid"]),
+        ("tracker", "rl", ["tracker"]),
+        ("dl_tracker", "hybrid", ["dl_tracker"]),
     ],
 )
 def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
@@ -70,7 +74,7 @@ def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
     ("ablation", "stage", "rows"),
     [
         ("dl_table", "dl", "none,type_attr,dir_attr_type_stack,type_attr_dir_stack"),
-        ("rl_table", "rl", "vanilla,vanilla_kin,transformer,transformer_kin"),
+        ("rl_table", "rl", "vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents"),
         ("main_table", "hybrid", None),
         ("reward_weights", "rl", None),
     ],

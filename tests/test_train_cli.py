@@ -97,10 +97,9 @@ def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):
     )
     client, found = runs(workspace, "rl_table", ablation="rl_table")
     names = sorted(r.info.run_name for r in found)
-    # the spline and tracker references read no policy: one run of each serves the sweep's four jobs
-    assert names == sorted(
-        f"{row}/seed0" for row in ("vanilla", "vanilla_kin", "transformer", "transformer_kin", "spline", "tracker")
-    )
+    # the spline and tracker references read no policy: one run of each serves the sweep's five jobs
+    rows = ("vanilla", "vanilla_kin", "transformer", "transformer_kin", "transformer_kin_agents", "spline", "tracker")
+    assert names == sorted(f"{row}/seed0" for row in rows)
     parents = {r.data.tags["mlflow.parentRunId"] for r in found}
     assert len(parents) == 1  # every child under the sweep's one parent
     (parent,) = parents

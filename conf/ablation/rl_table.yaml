@@ -9,5 +9,5 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      row: vanilla,vanilla_kin,transformer,transformer_kin
+      row: vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents
       seed: 0,1,2

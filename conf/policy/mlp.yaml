@@ -2,3 +2,5 @@
 # group (motion, lanes, agents) separately, `dim` units each (hybrid/rl/policy.py, KeyWiseMLP).
 name: mlp
 dim: 64
+# input groups: lanes (motion + lanes, as the paper's context) | lanes_agents (+ the group's other agents)
+context: lanes

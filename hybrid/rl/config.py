@@ -16,6 +16,9 @@ class PolicyConfig:
     num_decoder_layers: int = 2
     feedforward_dim: int = 128  # width of the Transformer's pointwise feed-forward blocks
     lane_tokens: str = "lane"  # lane: nodes max-pooled per lane into one token | node: one token per node
+    # what the policy attends to (Transformer: K/V; MLP: its input groups): lanes (the paper's K/V: the lane
+    # nodes of the sub-scene) | lanes_agents (our variant: the lanes and the other agents of the group)
+    context: str = "lanes"
     cpu_attention_kernel: str = "math"  # math | auto (PyTorch's own dispatch, the fused flash kernel); GPUs: auto
     net_arch: list[int] = field(default_factory=lambda: [64, 64])  # actor and critic MLP heads (SB3 net_arch)
     # initial log std of the Gaussian action: std 0.37 of the bound; SB3's 0 (std 1) explores so wildly that
@@ -32,6 +35,7 @@ class PolicyConfig:
         check_range("policy.num_decoder_layers", self.num_decoder_layers, 1, 16)
         check_range("policy.feedforward_dim", self.feedforward_dim, 8, 8192)
         check_choice("policy.lane_tokens", self.lane_tokens, ("lane", "node"))
+        check_choice("policy.context", self.context, ("lanes", "lanes_agents"))
         check_choice("policy.cpu_attention_kernel", self.cpu_attention_kernel, ("math", "auto"))
         check_range("policy.log_std_init", self.log_std_init, -5.0, 2.0)
         for width in self.net_arch:

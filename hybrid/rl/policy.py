@@ -1,9 +1,12 @@
 """Policies for SB3's MultiInputPolicy: vanilla (an MLP over the flattened observation) and the paper's
 Transformer extractor.
 
-The Transformer extractor embeds the motion state M_i, every lane node N_p and every other agent with
-pointwise linear layers (1×1 convolutions), encodes the context (lanes + agents) with a Transformer
-encoder, and decodes it with the motion embedding as the query (Q = M_i, K/V = context). With
+The Transformer extractor embeds the motion state M_i, every lane node N_p and (with
+`policy.context=lanes_agents`) every other agent with pointwise linear layers (1×1 convolutions), encodes
+the context with a Transformer encoder, and decodes it with the motion embedding as the query
+(Q = M_i, K/V = context). The paper's K/V are the lane nodes alone (`policy.context=lanes`, the default);
+`lanes_agents` adds the other agents of the simulated group as tokens (our variant: the policy then sees
+whom it may collide with, which the paper's policy learns only through the reward). With
 `lane_tokens=lane` (default) the node embeddings of each lane are max-pooled into one lane token
 (VectorNet-style), which cuts the context from Lm·P to Lm tokens and the attention cost ~P²-fold;
 `lane_tokens=node` keeps one token per node, as literally described in the paper.
@@ -47,15 +50,17 @@ class SubSceneTransformer(BaseFeaturesExtractor):
         feedforward_dim: int = 128,
         lane_tokens: str = "lane",
         cpu_attention_kernel: str = "math",
+        context: str = "lanes",
     ) -> None:
         super().__init__(observation_space, features_dim=dim)
+        self.with_agents = context == "lanes_agents"
         spaces = observation_space.spaces
         self.motion_embed = _pointwise(spaces["motion"].shape[-1], dim)
         self.pool_lanes = lane_tokens == "lane"
         self.math_kernel_on_cpu = cpu_attention_kernel == "math"
         self.node_embed = nn.Sequential(nn.Linear(spaces["lanes"].shape[-1], dim), nn.ReLU())
         self.lane_embed = nn.Linear(dim, dim)
-        self.agent_embed = _pointwise(spaces["agents"].shape[-1], dim)
+        self.agent_embed = _pointwise(spaces["agents"].shape[-1], dim) if self.with_agents else None
         self.context_type = nn.Parameter(torch.zeros(3, dim))  # empty token, lane node, agent
         nn.init.normal_(self.context_type, std=0.02)
 
@@ -85,18 +90,13 @@ class SubSceneTransformer(BaseFeaturesExtractor):
             lanes = self.lane_embed(nodes.flatten(1, 2))
             lane_padding = lane_padding.repeat_interleave(nodes.shape[2], dim=1)
         lanes = lanes + self.context_type[1]
-        agents = self.agent_embed(observations["agents"]) + self.context_type[2]
         batch = motion.shape[0]
-        empty = self.context_type[0].expand(batch, 1, -1)
-        context = torch.cat([empty, lanes, agents], dim=1)
-        padding = torch.cat(
-            [
-                torch.zeros(batch, 1, dtype=torch.bool, device=motion.device),
-                lane_padding,
-                observations["agents_mask"] < 0.5,
-            ],
-            dim=1,
-        )
+        tokens = [self.context_type[0].expand(batch, 1, -1), lanes]
+        masks = [torch.zeros(batch, 1, dtype=torch.bool, device=motion.device), lane_padding]
+        if self.agent_embed is not None:
+            tokens.append(self.agent_embed(observations["agents"]) + self.context_type[2])
+            masks.append(observations["agents_mask"] < 0.5)
+        context, padding = torch.cat(tokens, dim=1), torch.cat(masks, dim=1)
         if self.encoder is not None:
             context = self.encoder(context, src_key_padding_mask=padding)
         decoded = self.decoder(motion, context, memory_key_padding_mask=padding)
@@ -104,18 +104,21 @@ class SubSceneTransformer(BaseFeaturesExtractor):
 
 
 class KeyWiseMLP(BaseFeaturesExtractor):
-    """Vanilla PPO's first layer: each observation group (motion, lanes + mask, agents + mask) flattened
-    and embedded by its own linear layer + ReLU, then concatenated; output [B, 3·dim].
+    """Vanilla PPO's first layer: each observation group (motion, lanes + mask, and with
+    `policy.context=lanes_agents` agents + mask) flattened and embedded by its own linear layer + ReLU,
+    then concatenated; output [B, groups·dim].
 
     SB3's CombinedExtractor (everything flattened into one vector) leaves the 13 motion numbers, the goal
     among them, 2% of the ~530 inputs: its critic's explained variance went negative and the trained
     policy ended worse than its initialisation (val minADE 3.56 vs 2.47, vanilla_kin, seed 0; key-wise
     2.21 vs 2.50)."""
 
-    groups = (("motion",), ("lanes", "lanes_mask"), ("agents", "agents_mask"))
+    all_groups = (("motion",), ("lanes", "lanes_mask"), ("agents", "agents_mask"))
 
-    def __init__(self, observation_space: gym.spaces.Dict, dim: int = 64) -> None:
-        super().__init__(observation_space, features_dim=dim * len(self.groups))
+    def __init__(self, observation_space: gym.spaces.Dict, dim: int = 64, context: str = "lanes") -> None:
+        groups = self.all_groups if context == "lanes_agents" else self.all_groups[:2]
+        super().__init__(observation_space, features_dim=dim * len(groups))
+        self.groups = groups
         spaces = observation_space.spaces
         self.embed = nn.ModuleList(
             nn.Sequential(nn.Linear(sum(math.prod(spaces[key].shape) for key in keys), dim), nn.ReLU())
@@ -138,7 +141,7 @@ def policy_kwargs(cfg: PolicyConfig) -> dict[str, Any]:
     if cfg.name == "mlp":
         return {
             "features_extractor_class": KeyWiseMLP,
-            "features_extractor_kwargs": {"dim": cfg.dim},
+            "features_extractor_kwargs": {"dim": cfg.dim, "context": cfg.context},
             "net_arch": net_arch,
             "log_std_init": cfg.log_std_init,
         }
@@ -152,6 +155,7 @@ def policy_kwargs(cfg: PolicyConfig) -> dict[str, Any]:
             "feedforward_dim": cfg.feedforward_dim,
             "lane_tokens": cfg.lane_tokens,
             "cpu_attention_kernel": cfg.cpu_attention_kernel,
+            "context": cfg.context,
         },
         "net_arch": net_arch,
         "log_std_init": cfg.log_std_init,

@@ -2,7 +2,8 @@
 
 Each group (see `subscene.partition`) becomes fixed-size arrays: the members' start states and key
 positions, the lane nodes of its sub-scene lanes (nearest lanes first, `env.points_per_lane` nodes
-each, at most `env.max_lanes` lanes), the traffic-light state of each lane over the episode, and the
+each, at most `env.max_lanes` lanes), the traffic-light state of each lane as of the last observed step
+(held over the episode: the future schedule is not observed), and the
 road-boundary segments used for the collision term. The road boundary is a lane's left (right)
 boundary where it has no left (right) neighbour, intersection lanes excluded (their boundaries
 cross other lanes and are not kerbs); map-free groups have none.
@@ -39,7 +40,7 @@ class EpisodePool:
     node_position: np.ndarray  # [G, Lm, P, 2]
     node_direction: np.ndarray  # [G, Lm, P, 2] unit traffic direction
     node_offset: np.ndarray  # [G, Lm, P, 2] distance to the left and right lane boundary
-    lane_passable: np.ndarray  # [G, Lm, H + 1] from the traffic light at each episode step
+    lane_passable: np.ndarray  # [G, Lm, H + 1] from the traffic light at the last observed step (held)
     lane_valid: np.ndarray  # [G, Lm] bool
     boundary_start: np.ndarray  # [G, B, 2]
     boundary_end: np.ndarray  # [G, B, 2]
@@ -151,7 +152,9 @@ def _group_record(
     tangent = np.concatenate([tangent, tangent[:, -1:]], axis=1)
     tangent /= np.maximum(np.linalg.norm(tangent, axis=-1, keepdims=True), 1e-6)
     offset = np.stack([np.linalg.norm(left - center, axis=-1), np.linalg.norm(right - center, axis=-1)], axis=-1)
-    lights = scene.lanes.traffic_light[lanes][:, current : current + horizon + 1]  # [m, H + 1]
+    # the light as of the last observed step, held over the episode: the DL stage sees no more (features.py), and
+    # the future schedule would leak what the drivers of the ground truth reacted to
+    lights = np.repeat(scene.lanes.traffic_light[lanes][:, current : current + 1], horizon + 1, axis=1)  # [m, H + 1]
 
     def pad_lanes(values: np.ndarray) -> np.ndarray:
         out = np.zeros((max_lanes, *values.shape[1:]), np.float32)

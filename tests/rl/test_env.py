@@ -139,3 +139,21 @@ def test_both_vehicle_models_track_the_true_future_with_zero_action(kinematics):
     for _ in range(10):
         env.step(np.zeros((1, 2), np.float32))
     np.testing.assert_allclose(env.last_positions[0], [20.0, 0.0], atol=1e-3)
+
+
+def test_traffic_lights_are_frozen_at_the_last_observed_step():
+    from hybrid.data.scene import TrafficLight
+
+    scene = road_scene()
+    current = scene.current_step
+    lights = scene.lanes.traffic_light
+    lights[:] = TrafficLight.RED  # red while observed ...
+    lights[:, current] = TrafficLight.GREEN  # ... green at the last observed step ...
+    lights[:, current + 1 :] = TrafficLight.RED  # ... and red again in the future the policy must not see
+    env = _env([scene])
+    assert (env.pool.lane_passable[env.pool.lane_valid] == 1.0).all()
+    observation = env.reset()
+    for _ in range(max(RL.key_steps) - 1):
+        valid = observation["lanes_mask"] > 0.5
+        assert (observation["lanes"][valid][..., 6] == 1.0).all()  # passable: the green of the current step
+        observation, *_ = env.step(np.zeros((env.num_envs, 2), np.float32))

@@ -1,0 +1,8 @@
+# @package _global_
+# Table 3 row, our variant: policy=transformer with the other agents in its K/V (policy.context=lanes_agents), env=kinematic.
+defaults:
+  - override /policy: transformer
+  - override /env: kinematic
+row_name: transformer_kin_agents
+policy:
+  context: lanes_agents
