@@ -19,7 +19,7 @@ rows:
     label: Transformer-PPO
     paper: {minADE: 0.29, minFDE: 0.53}
   - key: transformer_kin
-    label: Transformer-PPO + kinematics (paper's; K/V = lanes)
+    label: Transformer-PPO + kinematics (paper's)
     paper: {minADE: 0.19, minFDE: 0.43}
   - {key: transformer_kin_agents, label: "Transformer-PPO + kinematics, K/V = lanes + agents (our variant)"}
   - {key: spline, label: Cubic spline through the key positions (reference)}
