@@ -19,7 +19,7 @@ class EvalConfig:
     # steps the feasibility check differences positions over (0.5 s at 10 Hz): observation noise of 0.05 m
     # differenced at one step is ~12 m/s^2 of acceleration noise; over 5 steps ~0.5 m/s^2
     feasibility_stride: int = 5
-    dac_agents: str = "all"  # all | focal (argoverse-api scores DAC on the focal agent only)
+    dac_agents: str = "focal"  # focal (the leaderboard: focal agent, every mode) | all; DAC_all is logged either way
 
     def __post_init__(self) -> None:
         check_range("eval.miss_threshold", self.miss_threshold, 0.0)
