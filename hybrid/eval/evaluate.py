@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from hybrid.console import progress
 from hybrid.data.scene import Scene
 from hybrid.eval import metrics
 from hybrid.eval.baselines import agent_states, rows_by_scene
@@ -29,7 +30,9 @@ MEAN_NAMES = {"miss": "MR"}  # per-scene column → the name of its mean
 WEIGHT_PREFIX = "n_"
 
 
-def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> dict[str, float]:
+def evaluate(
+    prediction: Prediction, scenes: list[Scene], cfg: EvalConfig, label: str = "evaluation"
+) -> dict[str, float]:
     """Score a prediction for `scenes`; the caller adds the split prefix (`val_`, `test_`).
 
     - minADE, minFDE, MR, brier_minFDE: over the focal agents whose final future step is valid.
@@ -45,20 +48,24 @@ def evaluate(prediction: Prediction, scenes: list[Scene], cfg: EvalConfig) -> di
       baselines and the RL env start from): the handover from the observation is judged against the
       state the predictors were given, and neither it nor the path is failed for observation noise.
 
+    A progress bar named `label` counts the scenes (hybrid/console.py: only on a terminal, only if slow).
+
     Raises ValueError when a focal agent observed at the current step has no prediction, when the
     prediction does not fit the scenes, or when there is no focal agent to score.
     """
-    return evaluate_scenes(prediction, scenes, cfg)[0]
+    return evaluate_scenes(prediction, scenes, cfg, label)[0]
 
 
 def evaluate_scenes(
-    prediction: Prediction, scenes: list[Scene], cfg: EvalConfig
+    prediction: Prediction, scenes: list[Scene], cfg: EvalConfig, label: str = "evaluation"
 ) -> tuple[dict[str, float], pd.DataFrame]:
-    """`evaluate`'s means and the per-scene table they are the means of (see the module docstring)."""
+    """`evaluate`'s means and the per-scene table they are the means of (see the module docstring), with a
+    progress bar named `label` over the scenes."""
     _check_prediction(prediction, scenes)
     rows_of_scene = rows_by_scene(prediction.scene_index, len(scenes))
     scored_rows, ground_truth, ground_truth_valid, scored_scene = [], [], [], []
-    for s, (scene, rows) in enumerate(zip(scenes, rows_of_scene, strict=True)):
+    per_scene = progress(zip(scenes, rows_of_scene, strict=True), desc=label, total=len(scenes), unit="scene")
+    for s, (scene, rows) in enumerate(per_scene):
         agents = prediction.agent_index[rows]
         _check_agents(scene, agents)
         future = slice(scene.num_observed, None)
