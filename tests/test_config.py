@@ -51,7 +51,7 @@ def test_every_group_option_composes_and_sets_its_values(group):
             set_here = {(group, *path): value for path, value in set_here.items()}
         assert set_here, f"{option} sets nothing"
         for path, value in set_here.items():
-            if path[0] == "defaults" or value == "???" or (isinstance(value, str) and "${" in value):
+            if "defaults" in path or value == "???" or (isinstance(value, str) and "${" in value):
                 continue  # the defaults list, a required key given above, an interpolation
             value = applied_later.get(path, value)
             node = config
@@ -73,7 +73,9 @@ def test_rows_set_what_the_table_varies():
     vanilla = to_config(_compose("row=vanilla"))
     assert (vanilla.policy.name, vanilla.env.kinematics, vanilla.row_name) == ("mlp", False, "vanilla")
     paper = to_config(_compose("row=transformer_kin"))
-    assert (paper.policy.name, paper.env.kinematics) == ("transformer", True)
+    assert (paper.policy.name, paper.env.kinematics, paper.policy.context) == ("transformer", True, "lanes")
+    ours = to_config(_compose("row=transformer_kin_agents"))
+    assert (ours.policy.name, ours.env.kinematics, ours.policy.context) == ("transformer", True, "lanes_agents")
     assert to_config(_compose("row=dir_attr_type_stack")).model.heterogeneity == "dir_attr_type_stack"
 
 
@@ -84,6 +86,8 @@ def test_rows_set_what_the_table_varies():
         ("lane_follow", "baseline", ["lane_follow"]),
         ("dl", "dl", ["dl"]),
         ("hybrid", "hybrid", ["hybrid"]),
+        ("tracker", "rl", ["tracker"]),
+        ("dl_tracker", "hybrid", ["dl_tracker"]),
     ],
 )
 def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
@@ -95,7 +99,11 @@ def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
     ("ablation", "stage", "params"),
     [
         ("dl_table", "dl", {"row": "none,type_attr,dir_attr_type_stack,type_attr_dir_stack", "seed": "0,1,2"}),
-        ("rl_table", "rl", {"row": "vanilla,vanilla_kin,transformer,transformer_kin", "seed": "0,1,2"}),
+        (
+            "rl_table",
+            "rl",
+            {"row": "vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents", "seed": "0,1,2"},
+        ),
         ("main_table", "hybrid", {"seed": "0,1,2"}),
         ("reward_weights", "rl", {"reward": "accuracy,paper,safety", "reward.alpha": "0.5,0.6,0.8,1.0"}),
     ],

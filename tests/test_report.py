@@ -75,8 +75,16 @@ def rl_extras(row: str, mean: float):
     return extra
 
 
-RL_MEANS = {"vanilla": 1.2, "vanilla_kin": 1.0, "transformer": 1.1, "transformer_kin": 0.8, "spline": 0.81}
-MAIN_MEANS = {"cv": 2.0, "lane_follow": 1.9, "dl": 1.0, "dl_spline": 1.1, "hybrid": 0.99}
+RL_MEANS = {
+    "vanilla": 1.2,
+    "vanilla_kin": 1.0,
+    "transformer": 1.1,
+    "transformer_kin": 0.8,
+    "transformer_kin_agents": 0.85,
+    "spline": 0.81,
+    "tracker": 0.5,
+}
+MAIN_MEANS = {"cv": 2.0, "lane_follow": 1.9, "dl": 1.0, "dl_spline": 1.1, "dl_tracker": 1.05, "hybrid": 0.99}
 
 
 def fabricate_store(uri: str, tmp: Path, seeds=(0, 1)) -> None:
@@ -86,7 +94,7 @@ def fabricate_store(uri: str, tmp: Path, seeds=(0, 1)) -> None:
         tags = {"ablation": name, "profile": "smoke", "data": "synthetic"}
         for seed in seeds:
             for row, mean in means.items():
-                rl = name == "rl_table" and row != "spline"
+                rl = name == "rl_table" and row not in ("spline", "tracker")
                 run_id = log_row(tracker, tmp, row, seed, mean, tags, rl_extras(row, mean) if rl else None)
                 if row == "hybrid" and seed == 0:
                     tracker.client.log_text(run_id, "not a real png", report.PANEL_ARTIFACT)
@@ -148,9 +156,9 @@ def test_claims_json_has_every_claim_with_its_interval(study):
     entries = json.loads((study / "reports_store" / "claims.json").read_text())
     assert all(set(e) >= JSON_KEYS for e in entries)
     by_claim = {e["claim"]: e for e in entries}
-    # the spec has no tracker / dl_tracker rows: their claims are not listed
-    assert not any("tracker" in claim for claim in by_claim)
-    assert len(entries) == 11 + 3  # Table 3 without the tracker claim, Table 1 without dl_tracker
+    # the specs have the tracker and dl_tracker rows: their claims are listed
+    assert sum("tracker" in claim for claim in by_claim) == 2
+    assert len(entries) == 12 + 4
     kin = by_claim["RL: the kinematic model improves accuracy (Transformer PPO)"]
     assert kin["verdict"] == "replicated" and kin["n_seeds"] == 2 and kin["n_scenes"] == NUM_SCENES
     assert kin["ci_low"] <= kin["effect"] <= kin["ci_high"]

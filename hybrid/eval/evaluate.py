@@ -47,10 +47,10 @@ def evaluate(
       comes within `cfg.collision_distance` of another predicted agent's trajectory in the same
       joint sample at the same step (`metrics.joint_overlap_counts`).
     - feasible_rate: share of all predicted trajectories (every agent, every mode) that pass
-      `metrics.kinematic_feasibility`, starting from the velocity fitted over the last
-      `cfg.velocity_window` observed positions (`baselines.agent_states`): a source whose velocity
-      is a last-step difference of noisy positions (AV1) would otherwise fail smooth predictions
-      at their first step for noise alone.
+      `metrics.kinematic_feasibility` with positions differenced over `cfg.feasibility_stride` steps,
+      starting from the shared current-state estimate (`hybrid.data.state.start_states`, the one the
+      baselines and the RL env start from): the handover from the observation is judged against the
+      state the predictors were given, and neither it nor the path is failed for observation noise.
 
     A progress bar named `label` counts the scenes (hybrid/console.py: only on a terminal, only if slow).
 
@@ -101,7 +101,7 @@ def scene_level_metrics(
     """Each scene-level metric as (rate per scene, count it is a rate over), NaN and 0 where a scene has none."""
     num = len(scenes)
     out = {name: (np.full(num, np.nan), np.zeros(num)) for name in ("DAC", "DAC_all", "collision_rate", "overlap_rate")}
-    states = agent_states(scenes, prediction.scene_index, prediction.agent_index, cfg.velocity_window)
+    states = agent_states(scenes, prediction.scene_index, prediction.agent_index)
     feasible = metrics.kinematic_feasibility(
         prediction.trajectories,
         states.position,
@@ -110,6 +110,8 @@ def scene_level_metrics(
         max_curvature=cfg.max_curvature,
         max_acceleration=cfg.max_acceleration,
         min_curvature_speed=cfg.min_curvature_speed,
+        stride=cfg.feasibility_stride,
+        velocity_time=states.velocity_time,
     )
     out["feasible_rate"] = (np.full(num, np.nan), np.zeros(num))
     for s, (scene, rows) in enumerate(zip(scenes, rows_of_scene, strict=True)):

@@ -4,7 +4,8 @@ Each group (see `subscene.partition`) becomes fixed-size arrays: the members' st
 positions (at most `env.max_group_agents` members), the lane nodes of its sub-scene lanes (nearest lanes
 first, `env.points_per_lane` nodes each, at most `env.max_group_lanes` lanes; each agent observes the
 `env.max_lanes` of them nearest its own start and key positions), the traffic-light state of each lane
-over the episode, and the road-boundary segments used for the collision term. The road boundary is a lane's left (right)
+as of the last observed step (held over the episode: the future schedule is not observed), and the
+road-boundary segments used for the collision term. The road boundary is a lane's left (right)
 boundary where it has no left (right) neighbour, intersection lanes excluded (their boundaries
 cross other lanes and are not kerbs); map-free groups have none.
 """
@@ -16,6 +17,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from hybrid.data.scene import NO_LANE, Scene, TrafficLight
+from hybrid.data.state import start_states
 from hybrid.eval.prediction import KeyPositions, joint_mode_order
 from hybrid.rl.config import EnvConfig, RLConfig
 from hybrid.rl.subscene import divide, pairs_together, partition
@@ -40,7 +42,7 @@ class EpisodePool:
     node_position: np.ndarray  # [G, Lm, P, 2]
     node_direction: np.ndarray  # [G, Lm, P, 2] unit traffic direction
     node_offset: np.ndarray  # [G, Lm, P, 2] distance to the left and right lane boundary
-    lane_passable: np.ndarray  # [G, Lm, H + 1] from the traffic light at each episode step
+    lane_passable: np.ndarray  # [G, Lm, H + 1] from the traffic light at the last observed step (held)
     lane_valid: np.ndarray  # [G, Lm] bool
     boundary_start: np.ndarray  # [G, B, 2]
     boundary_end: np.ndarray  # [G, B, 2]
@@ -139,8 +141,8 @@ def _group_record(
     max_lanes = cfg.max_group_lanes
     count = len(agents)
     current = scene.current_step
-    position = scene.agents.position[agents, current]
-    heading = scene.agents.heading[agents, current]
+    start = start_states(scene, agents)  # the estimate the metric's handover check starts from too
+    position, heading = start.position.astype(np.float32), start.heading.astype(np.float32)
 
     def pad_agents(values: np.ndarray, fill: float = 0.0) -> np.ndarray:
         out = np.full((max_agents, *values.shape[1:]), fill, values.dtype)
@@ -151,7 +153,7 @@ def _group_record(
         "num_agents": np.int64(count),
         "start_position": pad_agents(position),
         "start_heading": pad_agents(heading),
-        "start_velocity": pad_agents(scene.agents.velocity[agents, current]),
+        "start_velocity": pad_agents(start.velocity.astype(np.float32)),
         "start_yaw_rate": pad_agents(_yaw_rate(scene, agents)),
         "key_positions": pad_agents(keys.astype(np.float32)),
         "reference": np.array([position[0, 0], position[0, 1], heading[0]], np.float32),
@@ -171,7 +173,9 @@ def _group_record(
     tangent = np.concatenate([tangent, tangent[:, -1:]], axis=1)
     tangent /= np.maximum(np.linalg.norm(tangent, axis=-1, keepdims=True), 1e-6)
     offset = np.stack([np.linalg.norm(left - center, axis=-1), np.linalg.norm(right - center, axis=-1)], axis=-1)
-    lights = scene.lanes.traffic_light[lanes][:, current : current + horizon + 1]  # [m, H + 1]
+    # the light as of the last observed step, held over the episode: the DL stage sees no more (features.py), and
+    # the future schedule would leak what the drivers of the ground truth reacted to
+    lights = np.repeat(scene.lanes.traffic_light[lanes][:, current : current + 1], horizon + 1, axis=1)  # [m, H + 1]
 
     def pad_lanes(values: np.ndarray) -> np.ndarray:
         out = np.zeros((max_lanes, *values.shape[1:]), np.float32)

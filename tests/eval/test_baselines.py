@@ -3,11 +3,11 @@ import itertools
 import numpy as np
 import pytest
 
+from hybrid.data.state import estimate_velocity
 from hybrid.eval.baselines import (
     ConstantVelocityPredictor,
     LaneFollowingPredictor,
     SplinePredictor,
-    estimate_velocity,
     spline_through_key_positions,
     travelled_distance,
 )
