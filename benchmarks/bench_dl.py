@@ -31,6 +31,7 @@ from hybrid.dl.attention import TypedAttention
 from hybrid.dl.config import ModelConfig
 from hybrid.dl.losses import trajectory_loss
 from hybrid.dl.model import HeteroGraphTransformer
+from hybrid.runtime import configure_threads
 
 BATCH_SIZE = 32
 NAIVE_BATCH_SIZE = 8  # the dense reference is ~30x slower: fewer scenes per step keep the run short
@@ -134,7 +135,7 @@ def loader_speed(scenes: list, repeats: int) -> dict[str, float]:
 
 
 def run(quick: bool = False) -> dict:
-    torch.set_num_threads(THREADS)
+    configure_threads(THREADS)
     torch.manual_seed(0)
     repeats = 5 if quick else 7
     scenes = generate_scenes(SyntheticConfig(), num_observed=20, num_future=30, dt=0.1, seed=0, count=4 * BATCH_SIZE)

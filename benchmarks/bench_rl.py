@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
+from hybrid.config import Config
 from hybrid.data.config import SyntheticConfig
 from hybrid.data.synthetic.generate import generate_scenes
 from hybrid.rl import reward as rewards
@@ -34,6 +35,7 @@ from hybrid.rl.env import observation_space as make_observation_space
 from hybrid.rl.pool import EpisodePool, build_pool
 from hybrid.rl.ppo import make_model
 from hybrid.rl.subscene import ground_truth_key_positions
+from hybrid.runtime import configure_threads
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 NAIVE_PPO_AGENT_STEPS_PER_S = 730.0  # STACK_NOTES: SB3 PPO + cross-attention extractor over a numpy env
@@ -217,7 +219,7 @@ def default_profile_rl() -> RLConfig:
 
 def run(quick: bool = False) -> dict:
     default = default_profile_rl()
-    torch.set_num_threads(default.num_threads)
+    configure_threads(Config().num_threads)
     env_cfg = EnvConfig()
     rl_cfg = dataclasses.replace(default, total_timesteps=(2 if quick else 8) * default.n_steps * default.num_envs)
     pool = _pool(10 if quick else 40, env_cfg, rl_cfg)

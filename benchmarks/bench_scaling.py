@@ -128,8 +128,9 @@ def measure_point(curve: str, size: int, repeats: int) -> dict:
     from hybrid.dl.config import ModelConfig
     from hybrid.dl.losses import trajectory_loss
     from hybrid.dl.model import HeteroGraphTransformer
+    from hybrid.runtime import configure_threads
 
-    torch.set_num_threads(2)
+    configure_threads(2)
     torch.manual_seed(0)
     scenes = scenes_for(curve, size)
     model = HeteroGraphTransformer(ModelConfig())

@@ -16,12 +16,12 @@ import json
 import statistics
 import time
 
-import torch
 from threadpoolctl import threadpool_limits
 
 from hybrid.data.config import SyntheticConfig
 from hybrid.data.synthetic import generate
 from hybrid.data.synthetic.traffic import simulate
+from hybrid.runtime import configure_threads
 
 
 def scenes_per_s(num_observed: int, num_future: int, count: int, repeats: int) -> dict[str, float]:
@@ -64,7 +64,7 @@ def stage_shares(count: int) -> dict[str, float]:
 
 def run(quick: bool = False) -> dict:
     repeats, count = (5, 64) if quick else (7, 256)
-    torch.set_num_threads(1)
+    configure_threads(1)
     with threadpool_limits(limits=1):
         return {
             "threads": 1,

@@ -18,7 +18,6 @@ import shlex
 from pathlib import Path
 
 import hydra
-import torch
 from hydra.core.hydra_config import HydraConfig
 from mlflow.exceptions import MlflowException
 from omegaconf import DictConfig, OmegaConf
@@ -32,6 +31,7 @@ from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredic
 from hybrid.eval.prediction import Prediction
 from hybrid.eval.submission import check_leaderboard, write_leaderboard_file
 from hybrid.rl.rollout import RLPredictor
+from hybrid.runtime import configure_threads
 from hybrid.stages import dl_output_dir, rl_output_dir
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import Tracker, run_name, tracking_uri
@@ -185,7 +185,7 @@ def run_predict(config: Config, row: str, config_yaml: str, task_overrides: list
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
     row = check_predict_config(config)
-    torch.set_num_threads(config.num_threads)
+    configure_threads(config.num_threads)  # the one place the process's thread count is set
     hydra_cfg = HydraConfig.get()
     tracker = Tracker(
         tracking_uri(config.tracking.uri),

@@ -6,7 +6,6 @@ import logging
 import os
 
 import hydra
-import torch
 from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
@@ -14,6 +13,7 @@ from rich.table import Table
 from hybrid.config import Config, register_configs, to_config
 from hybrid.console import quiet_console
 from hybrid.errors import exit_on_user_error
+from hybrid.runtime import configure_threads
 from hybrid.stages import Results, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import (
@@ -78,7 +78,7 @@ def parent_tags(config: Config) -> dict[str, str]:
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
     quiet_console()
-    torch.set_num_threads(config.num_threads)
+    configure_threads(config.num_threads)  # the one place the process's thread count is set
     if ddp_worker_rank() > 0:
         train_dl_as_ddp_worker(config)
         return

@@ -28,7 +28,7 @@ def test_hybrid_row_drives_the_dl_modes_key_positions_through_the_policy(shared_
     torch.manual_seed(0)
     model = ModelConfig(dim=16, num_heads=2, num_temporal_layers=1, num_global_layers=1)
     dl = DLPredictor(TrajectoryModule.from_configs(model, TrainerConfig()))
-    rl = RLPredictor.untrained(PolicyConfig(), EnvConfig(), RewardConfig(), RLConfig(num_threads=1))
+    rl = RLPredictor.untrained(PolicyConfig(), EnvConfig(), RewardConfig(), RLConfig())
     prediction = predict(Config(), "hybrid", TrainedStage(dl, rl, {}), scenes)
     decoded = dl.predict(scenes)
     assert prediction.trajectories.shape == decoded.trajectories.shape == (len(decoded.scene_index), 6, 30, 2)

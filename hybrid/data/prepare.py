@@ -20,6 +20,7 @@ from hybrid.config import register_configs, to_config
 from hybrid.data.describe import CARD_FILES, write_card
 from hybrid.data.sources import LoadedData, load_splits
 from hybrid.errors import exit_on_user_error
+from hybrid.runtime import configure_threads
 
 register_configs()
 log = logging.getLogger(__name__)
@@ -59,6 +60,7 @@ def data_metrics(loaded: LoadedData, card: dict) -> dict[str, float]:
 @exit_on_user_error("hybrid.data.prepare")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)
+    configure_threads(config.num_threads)  # the one place the process's thread count is set
     loaded = load_splits(config.data)
     metrics = data_metrics(loaded, ensure_card(loaded))
     out = Path("metrics/data.json")

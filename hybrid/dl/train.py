@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
-import torch
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 from lightning.pytorch.strategies import DDPStrategy
@@ -44,11 +43,6 @@ def check_scenes(scenes: list[Scene], model_cfg: ModelConfig, split: str) -> Non
                 f"config key 'model.num_future' = {model_cfg.num_future}: {split} scene {scene.scene_id} "
                 f"has num_future {scene.num_future}"
             )
-
-
-def cpu_threads() -> int:
-    """The cores this process may run on (the container's share, not the host's)."""
-    return max(len(os.sched_getaffinity(0)), 1)
 
 
 def trainer_strategy(name: str) -> str | DDPStrategy:
@@ -89,7 +83,6 @@ def fit(
             "so val_minFDE is undefined"
         )
     L.seed_everything(seed, workers=True)
-    torch.set_num_threads(cpu_threads())
     out_dir = Path(out_dir)
     module = TrajectoryModule.from_configs(model_cfg, trainer_cfg)
     graph = loader_kwargs(model_cfg)

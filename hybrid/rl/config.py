@@ -113,7 +113,6 @@ class RLConfig:
     ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
-    num_threads: int = 2  # torch intra-op threads for training and rollouts
 
     def __post_init__(self) -> None:
         check_range("rl.train_fraction", self.train_fraction, 0.0, 1.0)
@@ -136,4 +135,3 @@ class RLConfig:
         check_range("rl.ent_coef", self.ent_coef, 0.0)
         check_range("rl.vf_coef", self.vf_coef, 0.0)
         check_range("rl.max_grad_norm", self.max_grad_norm, 0.0)
-        check_range("rl.num_threads", self.num_threads, 1, 256)

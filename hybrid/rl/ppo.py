@@ -8,7 +8,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -171,7 +170,6 @@ def train_policy(
     """
     if checkpoint_every < 1:
         raise ValueError(f"checkpoint_every = {checkpoint_every} must be at least 1 rollout")
-    torch.set_num_threads(rl_cfg.num_threads)
     chosen = training_pool_scenes(scenes, rl_cfg.train_fraction, seed)
     pool_scenes = [scenes[i] for i in chosen]
     if key_positions is None:

@@ -64,7 +64,6 @@ class RLPredictor:
         seed: int = 0,
     ) -> None:
         self.env_cfg, self.reward_cfg, self.rl_cfg = env_cfg, reward_cfg, rl_cfg
-        torch.set_num_threads(rl_cfg.num_threads)
         kind = f"rl_{policy_cfg.name}{'_kin' if env_cfg.kinematics else ''}"
         if model_path is None:
             torch.manual_seed(seed)

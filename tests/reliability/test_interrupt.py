@@ -75,9 +75,7 @@ def test_killed_sweep_is_marked_and_a_rerun_completes_only_the_missing_rows(tmp_
 
 
 ROLLOUT = 8 * 8  # n_steps * num_envs
-RESUMABLE = RLConfig(
-    total_timesteps=6 * ROLLOUT, n_steps=8, num_envs=8, batch_size=32, n_epochs=1, train_fraction=1.0, num_threads=1
-)
+RESUMABLE = RLConfig(total_timesteps=6 * ROLLOUT, n_steps=8, num_envs=8, batch_size=32, n_epochs=1, train_fraction=1.0)
 
 
 class Interrupted(Exception):

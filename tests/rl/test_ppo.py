@@ -13,9 +13,7 @@ from hybrid.rl.subscene import ground_truth_key_positions
 from tests.rl.scenes import NUM_FUTURE, make_scene, road_scene, speed_change_scenes
 
 ENV, REWARD = EnvConfig(), RewardConfig()
-TINY = RLConfig(
-    total_timesteps=256, n_steps=16, num_envs=8, batch_size=64, n_epochs=2, train_fraction=1.0, num_threads=1
-)
+TINY = RLConfig(total_timesteps=256, n_steps=16, num_envs=8, batch_size=64, n_epochs=2, train_fraction=1.0)
 
 
 def _random_observation(batch: int) -> dict[str, torch.Tensor]:
@@ -118,7 +116,6 @@ def test_ppo_learns_to_match_a_changed_speed_with_the_time_aware_goal(tmp_path):
         batch_size=64,
         n_epochs=10,
         learning_rate=3e-4,
-        num_threads=1,
     )
     policy_cfg = PolicyConfig(name="mlp")
     model = train_policy(train, None, policy_cfg, ENV, reward_cfg, rl_cfg, seed=0, out_dir=tmp_path, progress=False)
