@@ -12,6 +12,10 @@ model:
 trainer:
   max_epochs: 64
   batch_size: 32
+  # HiVT's optimiser: AdamW, lr 5e-4, weight decay 1e-4 on every weight matrix, cosine decay, no warm-up
+  lr: 5.0e-4
+  weight_decay: 1.0e-4
+  warmup_fraction: 0.0
 rl:
   train_fraction: 0.01
   learning_rate: 1.0e-4

@@ -19,6 +19,24 @@ from hybrid.dl.losses import accuracy_sums, trajectory_loss
 from hybrid.dl.model import HeteroGraphTransformer, ModelOutput
 
 
+def decays(module: nn.Module, name: str, parameter: nn.Parameter) -> bool:
+    """HiVT's rule, by shape: every weight matrix decays (`nn.Linear`'s `[out, in]` and the typed
+    `[G, in, out]` Q/K/V of `TypedAttention` alike); biases, norm gains (vectors), learned tokens and
+    positional tables, and embedding tables (rows looked up as vectors) do not."""
+    if parameter.ndim < 2 or isinstance(module, nn.Embedding):
+        return False
+    return name == "weight" or name.endswith("_weight")
+
+
+def decay_groups(model: nn.Module) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
+    """The parameters with and without weight decay (each parameter in exactly one list)."""
+    decay, no_decay = [], []
+    for module in model.modules():
+        for name, parameter in module.named_parameters(recurse=False):
+            (decay if decays(module, name, parameter) else no_decay).append(parameter)
+    return decay, no_decay
+
+
 class TrajectoryModule(L.LightningModule):
     """Wraps `HeteroGraphTransformer`; the configs travel in the checkpoint as plain dicts."""
 
@@ -71,11 +89,7 @@ class TrajectoryModule(L.LightningModule):
         self.log("dl/val_MR", sums[2] / sums[3])
 
     def configure_optimizers(self) -> dict:
-        decay, no_decay = [], []
-        for module in self.model.modules():
-            for name, parameter in module.named_parameters(recurse=False):
-                is_weight_matrix = name == "weight" and isinstance(module, nn.Linear)
-                (decay if is_weight_matrix else no_decay).append(parameter)
+        decay, no_decay = decay_groups(self.model)
         optimizer = torch.optim.AdamW(
             [
                 {"params": decay, "weight_decay": self.trainer_cfg.weight_decay},
