@@ -3,3 +3,6 @@ accelerator: gpu
 devices: 1
 strategy: auto
 precision: bf16-mixed
+# every scene featurised once before the first epoch (identical batches); a split beyond the budget is not
+cache_graphs: true
+graph_cache_mib: 2048

@@ -42,7 +42,7 @@ class SceneFeatures:
     agent_edge: np.ndarray  # [A, Ka, 4] float32, pose of the neighbour in the centre frame
     lane_vector: np.ndarray  # [A, Kl, 2] float32, segment displacement in the centre frame
     lane_edge: np.ndarray  # [A, Kl, 4] float32, segment midpoint and direction in the centre frame
-    lane_attr: np.ndarray  # [A, Kl, 8] float32
+    lane_attr: np.ndarray  # [A, Kl, 8] uint8 one-hots (a quarter of float32's bytes in the graph cache)
     lane_valid: np.ndarray  # [A, Kl] bool
     global_edge: np.ndarray  # [A, A, 4] float32, pose of agent j in the frame of agent i
 
@@ -170,7 +170,7 @@ def _lane_features(
     attr = segment_attributes[index]
     for array in (segment_vector, edge, attr):
         array[~valid] = 0.0
-    return segment_vector.astype(np.float32), edge.astype(np.float32), attr.astype(np.float32), valid
+    return segment_vector.astype(np.float32), edge.astype(np.float32), attr.astype(np.uint8), valid
 
 
 @dataclass
@@ -265,7 +265,7 @@ def collate(items: list[tuple[int, SceneFeatures]]) -> Batch:
         agent_edge=padded("agent_edge", width_agents),
         lane_vector=padded("lane_vector", width_lanes),
         lane_edge=padded("lane_edge", width_lanes),
-        lane_attr=padded("lane_attr", width_lanes),
+        lane_attr=padded("lane_attr", width_lanes).float(),
         lane_valid=padded("lane_valid", width_lanes, False),
         scene_agents=torch.from_numpy(scene_agents),
         scene_agent_valid=torch.from_numpy(scene_agent_valid),

@@ -71,6 +71,8 @@ class TrainerConfig:
     strategy: str = "auto"
     precision: str = "32-true"
     log_every_n_steps: int = 50
+    cache_graphs: bool = True  # featurise every scene once before the first epoch (identical batches, less work)
+    graph_cache_mib: float = 2048.0  # a split whose features would exceed this is featurised every epoch instead
 
     def __post_init__(self) -> None:
         check_range("trainer.max_epochs", self.max_epochs, 1)
@@ -83,3 +85,4 @@ class TrainerConfig:
         check_range("trainer.miss_threshold", self.miss_threshold, 0.0)
         check_range("trainer.devices", self.devices, 1)
         check_range("trainer.log_every_n_steps", self.log_every_n_steps, 1)
+        check_range("trainer.graph_cache_mib", self.graph_cache_mib, 0.0)

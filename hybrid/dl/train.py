@@ -85,7 +85,10 @@ def fit(
     L.seed_everything(seed, workers=True)
     out_dir = Path(out_dir)
     module = TrajectoryModule.from_configs(model_cfg, trainer_cfg)
-    graph = loader_kwargs(model_cfg)
+    graph = loader_kwargs(model_cfg) | {
+        "cache_graphs": trainer_cfg.cache_graphs,
+        "cache_budget_mib": trainer_cfg.graph_cache_mib,
+    }
     train_loader = make_loader(train_scenes, trainer_cfg.batch_size, True, num_workers, seed, **graph)
     val_loader = make_loader(val_scenes, trainer_cfg.batch_size, False, num_workers, seed, **graph)
     checkpoint = ModelCheckpoint(

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import torch
 from dl_scenes import make_scene, transform_scene
@@ -68,3 +70,25 @@ def test_loader_yields_every_scene_once():
     loader = make_loader(scenes, batch_size=3, shuffle=True, num_workers=0, seed=0)
     seen = torch.cat([torch.unique(batch.scene_index) for batch in loader])
     assert sorted(seen.tolist()) == list(range(7))
+
+
+def test_cached_local_graphs_equal_the_per_step_ones():
+    scenes = [make_scene(s, num_agents=3 + s % 5, num_roads=2 + s % 3, with_map=s != 4) for s in range(9)]
+    graph = {"local_radius": 30.0, "max_agent_neighbors": 3, "max_lane_neighbors": 12}
+    per_step = make_loader(scenes, batch_size=4, shuffle=True, num_workers=1, seed=5, **graph)
+    cached = make_loader(scenes, batch_size=4, shuffle=True, num_workers=1, seed=5, cache_graphs=True, **graph)
+    assert per_step.dataset.features is None and len(cached.dataset.features) == len(scenes)
+    for _ in range(2):  # two epochs: the cache serves the same batches in the same order
+        batches = list(zip(per_step, cached, strict=True))
+        assert len(batches) == 3
+        for fresh, stored in batches:
+            assert fresh.scene_ids == stored.scene_ids
+            for field in dataclasses.fields(fresh):
+                value = getattr(fresh, field.name)
+                if isinstance(value, torch.Tensor):
+                    assert value.dtype == getattr(stored, field.name).dtype, field.name
+                    assert torch.equal(value, getattr(stored, field.name)), field.name
+    over_budget = make_loader(
+        scenes, batch_size=4, shuffle=False, num_workers=0, seed=5, cache_graphs=True, cache_budget_mib=1e-3, **graph
+    )
+    assert over_budget.dataset.features is None  # featurised per step instead
