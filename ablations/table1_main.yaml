@@ -12,6 +12,7 @@ rows:
   - {key: lane_follow, label: Lane-following}
   - {key: dl, label: DL only (decoder trajectories)}
   - {key: dl_spline, label: DL key positions + spline}
+  - {key: dl_nocalib_spline, label: DL key positions without calibration + spline}
   - key: hybrid
     label: Hybrid DL + RL (the paper's)
     paper: {minADE: 0.8046, minFDE: 1.2461, MR: 0.1392, DAC: 0.9905}

@@ -56,6 +56,11 @@ def targets(results: dict) -> list[tuple[str, float, str, bool]]:
                 dl["train_speedup_over_naive"] >= 1.5,
             )
         )
+        if "speedup_vs_eager_fp32" in dl:
+            speedup = dl["speedup_vs_eager_fp32"]
+            rows.append(
+                ("DL training epoch, default settings vs eager fp32 per-step graphs", speedup, "≥ 2.5×", speedup >= 2.5)
+            )
         share = dl["model"]["train_gflops_per_s"] / dl["model"]["matmul_fp32_gflops_per_s"]
         rows.append(("DL achieved GFLOP/s / fp32 matmul ceiling", share, "≥ 25%", share >= 0.25))
     if "rl" in results:

@@ -1,6 +1,9 @@
 """Speed of the DL stage on the embedded synthetic scenes, next to a naive dense reference.
 
 Figures (2 CPU threads, batch 32 scenes, median of >= 5 repeats after warm-up):
+- `speedup_vs_eager_fp32`: scenes/s of a training epoch (DataLoader + forward + backward + AdamW) with the
+  default profile's trainer settings over the same epoch in eager fp32 with every scene featurised at every
+  step (the trainer before the graph cache), same scenes, same batches, epochs interleaved;
 - featurisation: serial, and through `make_loader` with 2 workers;
 - the default model: training (forward + backward + AdamW step) and inference scenes/s;
 - the naive reference of the same size: every agent attends to all agents and lane segments of its
@@ -14,11 +17,13 @@ Run: `python -m benchmarks.bench_dl [--quick]`; prints one JSON object.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
@@ -28,9 +33,11 @@ from hybrid.data.dataset import make_loader
 from hybrid.data.features import Batch, collate, featurise
 from hybrid.data.synthetic.generate import generate_scenes
 from hybrid.dl.attention import TypedAttention
-from hybrid.dl.config import ModelConfig
+from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.dl.losses import trajectory_loss
 from hybrid.dl.model import HeteroGraphTransformer
+from hybrid.dl.module import decay_groups
+from hybrid.dl.train import loader_kwargs
 from hybrid.runtime import configure_threads
 
 BATCH_SIZE = 32
@@ -124,6 +131,87 @@ def model_speed(model: HeteroGraphTransformer, batch: Batch, repeats: int) -> di
     }
 
 
+def default_profile() -> tuple[ModelConfig, TrainerConfig, int]:
+    """The model, trainer and DataLoader workers of `profile=default`, composed as `hybrid.train` does."""
+    from hydra import compose, initialize_config_dir
+
+    from hybrid.config import register_configs, to_config
+
+    register_configs()
+    with initialize_config_dir(version_base="1.3", config_dir=str(Path(__file__).parents[1] / "conf")):
+        cfg = to_config(compose("config", overrides=["profile=default"]))
+    return cfg.model, cfg.trainer, cfg.data.num_workers
+
+
+def training_speedup(scenes: list, repeats: int) -> dict[str, float]:
+    """Training-epoch throughput of the default trainer settings vs eager fp32 featurised per step.
+
+    Both train the same initial model on the same batches (same loader seed); their epochs alternate, so
+    the machine's load drifts over both alike. The one-off featurisation of the graph cache is timed apart.
+    """
+    model_cfg, trainer_cfg, workers = default_profile()
+    eager = dataclasses.replace(trainer_cfg, cache_graphs=False, precision="32-true")
+    initial = HeteroGraphTransformer(model_cfg).state_dict()
+    variants: dict[str, Callable[[], object]] = {}
+    cache_seconds = 0.0
+    for name, trainer in (("eager_fp32", eager), ("default", trainer_cfg)):
+        model = HeteroGraphTransformer(model_cfg)
+        model.load_state_dict(initial)
+        model.train()
+        decay, no_decay = decay_groups(model)
+        optimizer = torch.optim.AdamW(
+            [{"params": decay, "weight_decay": trainer.weight_decay}, {"params": no_decay, "weight_decay": 0.0}],
+            lr=trainer.lr,
+            fused=True,
+        )
+        started = time.perf_counter()
+        loader = make_loader(
+            scenes,
+            trainer.batch_size,
+            True,
+            workers,
+            seed=0,
+            **loader_kwargs(model_cfg),
+            cache_graphs=trainer.cache_graphs,
+            cache_budget_mib=trainer.graph_cache_mib,
+        )
+        if trainer.cache_graphs:
+            cache_seconds = time.perf_counter() - started
+        bf16 = trainer.precision.startswith("bf16")
+
+        def epoch(model=model, optimizer=optimizer, loader=loader, bf16=bf16, trainer=trainer) -> None:
+            for batch in loader:
+                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                    output = model(batch)
+                    loss = trajectory_loss(
+                        output, batch.future, batch.future_valid, trainer.winner_criterion, trainer.mode_target
+                    )["loss"]
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+
+        epoch()  # warm-up: starts the workers, allocator and kernels
+        variants[name] = epoch
+    seconds: dict[str, list[float]] = {name: [] for name in variants}
+    for _ in range(repeats):
+        for name, epoch in variants.items():
+            start = time.perf_counter()
+            epoch()
+            seconds[name].append(time.perf_counter() - start)
+    rate = {name: len(scenes) / statistics.median(times) for name, times in seconds.items()}
+    return {
+        "scenes": len(scenes),
+        "batch_size": trainer_cfg.batch_size,
+        "loader_workers": workers,
+        "precision": trainer_cfg.precision,
+        "cache_graphs": trainer_cfg.cache_graphs,
+        "eager_fp32_scenes_per_s": rate["eager_fp32"],
+        "default_scenes_per_s": rate["default"],
+        "graph_cache_seconds_per_scene": cache_seconds / len(scenes),
+        "speedup_vs_eager_fp32": rate["default"] / rate["eager_fp32"],
+    }
+
+
 def loader_speed(scenes: list, repeats: int) -> dict[str, float]:
     serial = median_seconds(lambda: [featurise(s) for s in scenes], repeats=3, warmup=1)
     loader = make_loader(scenes, BATCH_SIZE, shuffle=True, num_workers=2, seed=0)
@@ -161,6 +249,8 @@ def run(quick: bool = False) -> dict:
         paper = ModelConfig(num_temporal_layers=3, num_local_layers=1, num_global_layers=3)
         results["paper_profile"] = model_speed(HeteroGraphTransformer(paper), batch, repeats)
     results.update(loader_speed(scenes, repeats))
+    results["training"] = training_speedup(scenes[: (3 if quick else 6) * 16], max(repeats - 2, 3))
+    results["speedup_vs_eager_fp32"] = results["training"]["speedup_vs_eager_fp32"]
     results["loader_over_training"] = results["loader_2_workers_scenes_per_s"] / results["model"]["train_scenes_per_s"]
     results["train_speedup_over_naive"] = (
         results["model"]["train_scenes_per_s"] / results["naive_dense"]["train_scenes_per_s"]

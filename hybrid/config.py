@@ -15,7 +15,7 @@ from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
 from hybrid.validation import check_choice, check_range
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
-ROWS = ("cv", "lane_follow", "dl", "dl_spline", "hybrid", "rl", "spline")
+ROWS = ("cv", "lane_follow", "dl", "dl_spline", "dl_nocalib_spline", "hybrid", "rl", "spline")
 
 
 @dataclass

@@ -80,6 +80,7 @@ class StageRunner:
                 f"config key 'data.num_val' = {cfg.data.num_val}: the val split of data={cfg.data.name} is empty "
                 f"({where}), so there is nothing to evaluate"
             )
+        self.test: list[Scene] = self.data.splits["test"]
         self.results: Results = {}
         self._dl = None  # the DL predictor, once a row has trained or loaded it
         config = dataclasses.asdict(cfg)
@@ -149,13 +150,25 @@ class StageRunner:
             predictor = self._dl_predictor(run)
             self._evaluate(run, row, predictor.predict(self.val))
             self._key_positions(predictor, run)
-            if self.data.splits["test"]:
+            if self.test:
                 self._key_positions(predictor, run, "test")
+                self._evaluate(run, row, predictor.predict(self.test), split="test")
 
     def _row_dl_spline(self) -> None:
-        with self._row_run("dl_spline") as run:
-            keys = self._key_positions(self._dl_predictor(run), run)
-            self._evaluate(run, "dl_spline", SplinePredictor(keys).predict(self.val))
+        self._dl_keys_spline("dl_spline", calibrated=True)
+
+    def _row_dl_nocalib_spline(self) -> None:
+        self._dl_keys_spline("dl_nocalib_spline", calibrated=False)
+
+    def _dl_keys_spline(self, row: str, calibrated: bool) -> None:
+        """The DL key positions, calibrated or raw, joined by the spline: the pair isolates the calibration."""
+        with self._row_run(row) as run:
+            predictor = self._dl_predictor(run)
+            for split, scenes in (("val", self.val), ("test", self.test)):
+                if scenes:
+                    keys = self._key_positions(predictor, run, split)
+                    prediction = SplinePredictor(keys, calibrated=calibrated).predict(scenes)
+                    self._evaluate(run, row, prediction, split=split)
 
     def _row_rl(self) -> None:
         row = self._rl_row_name()
@@ -183,11 +196,17 @@ class StageRunner:
         with self._row_run("hybrid") as run:
             dl = self._dl_predictor(run)
             keys = self._key_positions(dl, run)
-            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts")
+            rl = self._rl_predictor(run)
+            rollout = rl.rollout(self.val, keys, "RL rollouts")
             prediction = rollout.prediction()
             self._evaluate(
                 run, "hybrid", prediction, {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
             )
+            if self.test:
+                test_keys = self._key_positions(dl, run, "test")
+                test_rollout = rl.rollout(self.test, test_keys, "RL rollouts, test")
+                reach = {"test_goal_reach_rate": self._goal_reach(test_rollout.trajectories, test_keys)}
+                self._evaluate(run, "hybrid", test_rollout.prediction(), reach, split="test")
             dl_prediction = dl.predict(self.val)
             self._record(run, keys, rollout, dl_prediction)
             scenes = pick_scenes(self.val, min(3, len(self.val)))
@@ -351,17 +370,35 @@ class StageRunner:
                 run.log_artifact(path, "dataset_card")
             yield run
 
-    def _evaluate(self, run: Run, row: str, prediction: Prediction, extra: dict[str, float] | None = None) -> None:
+    def _evaluate(
+        self,
+        run: Run,
+        row: str,
+        prediction: Prediction,
+        extra: dict[str, float] | None = None,
+        split: str = "val",
+    ) -> None:
+        """Log the row's metrics on `split` as `<split>_*`. The DL checkpoint is chosen on val; the test
+        split is scored once, by the same predictor, so its numbers are not selected on."""
         if not np.isfinite(prediction.trajectories).all():
-            raise NonFiniteResult(f"row {row}: the predictor produced non-finite positions; nothing was logged")
-        metrics = {f"val_{k}": v for k, v in evaluate(prediction, self.val, self.cfg.eval).items()}
+            raise NonFiniteResult(f"row {row}: the predictor produced non-finite positions on {split}; nothing logged")
+        scenes = self.val if split == "val" else self.test
+        metrics = {f"{split}_{k}": v for k, v in evaluate(prediction, scenes, self.cfg.eval).items()}
+        metrics[f"{split}_mode_entropy"] = mode_entropy(prediction.probabilities)
         metrics.update(extra or {})
         metrics["data_skipped_files"] = float(len(self.data.skipped))
         bad = [k for k, v in metrics.items() if not np.isfinite(v)]
         if bad:
             raise NonFiniteResult(f"row {row}: non-finite metrics {bad}; nothing was logged")
         run.log_metrics(metrics)
-        self.results[row] = metrics
+        self.results.setdefault(row, {}).update(metrics)
+
+
+def mode_entropy(probabilities: np.ndarray) -> float:
+    """Mean entropy (nats) of the mode probabilities over the predicted agents: log K for uniform modes,
+    0 for a single sure mode, so it says how informative the probabilities are."""
+    p = np.clip(probabilities.astype(np.float64), 1e-12, 1.0)
+    return float(-(p * np.log(p)).sum(axis=-1).mean()) if p.size else 0.0
 
 
 def run_stage(cfg: Config, config_yaml: str, tracker: Tracker) -> Results:

@@ -25,7 +25,7 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
     results = main(["--quick", "--out", str(out)])
 
     figures = {row["figure"]: row["value"] for row in results["targets"]}
-    assert len(figures) == 7 and results["pipeline"] == {
+    assert len(figures) == 8 and results["pipeline"] == {
         "found": False,
         "reason": f"no MLflow store at sqlite:///{tmp_path / 'absent.db'}",
     }
