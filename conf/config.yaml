@@ -20,6 +20,8 @@ defaults:
   - _self_
 
 seed: 0
+# torch intra-op threads of the whole process (DL and RL), set once by each entry point (hybrid/runtime.py)
+num_threads: 2
 
 hydra:
   job:
