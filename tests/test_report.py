@@ -76,7 +76,7 @@ def rl_extras(row: str, mean: float):
 
 
 RL_MEANS = {"vanilla": 1.2, "vanilla_kin": 1.0, "transformer": 1.1, "transformer_kin": 0.8, "spline": 0.81}
-MAIN_MEANS = {"cv": 2.0, "lane_follow": 1.9, "dl": 1.0, "dl_spline": 1.1, "hybrid": 0.99}
+MAIN_MEANS = {"cv": 2.0, "lane_follow": 1.9, "dl": 1.0, "dl_spline": 1.1, "dl_nocalib_spline": 1.15, "hybrid": 0.99}
 
 
 def fabricate_store(uri: str, tmp: Path, seeds=(0, 1)) -> None:
