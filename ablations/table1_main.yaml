@@ -7,7 +7,7 @@ experiment: main_table
 report: table1_main
 command: python -m hybrid.train -m ablation=main_table
 paper_source: {data: av1, split: test, label: AV1 test}
-columns: [minADE, minFDE, MR, DAC, DAC_all, brier_minFDE, collision_rate, feasible_rate]
+columns: [minADE, minFDE, MR, DAC, DAC_all, brier_minFDE, collision_rate, overlap_rate, feasible_rate]
 rows:
   - {key: cv, label: Constant velocity}
   - {key: lane_follow, label: Lane-following}

@@ -8,7 +8,7 @@ command: python -m hybrid.train -m ablation=rl_table
 # the dataset and split of the paper's numbers: a Δ is computed only for runs on the same data
 paper_source: {data: av1, split: val, label: AV1 val}
 # untrained_minADE: the same rollouts with the policy's initial weights (training must beat it)
-columns: [minADE, minFDE, untrained_minADE, MR, DAC, DAC_all, collision_rate, feasible_rate, goal_reach_rate]
+columns: [minADE, minFDE, untrained_minADE, MR, DAC, DAC_all, collision_rate, overlap_rate, feasible_rate, goal_reach_rate]
 rows:
   - key: vanilla
     label: Vanilla-PPO

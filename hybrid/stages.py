@@ -186,6 +186,7 @@ class StageRunner:
             rollout = self._rl_predictor(run).rollout(self.val, keys, f"RL rollouts {row}, trained")
             extra = {f"val_untrained_{k}": v for k, v in initial.items()}
             extra["val_goal_reach_rate"] = self._goal_reach(rollout.trajectories, keys)
+            extra["val_subscene_pairs_together"] = rollout.share_pairs_together
             self._evaluate(run, row, rollout.prediction(), extra)
             self._record(run, keys, rollout, dl_prediction=None)
 
@@ -203,14 +204,19 @@ class StageRunner:
             rl = self._rl_predictor(run)
             rollout = rl.rollout(self.val, keys, "RL rollouts hybrid")
             prediction = rollout.prediction()
-            self._evaluate(
-                run, "hybrid", prediction, {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
-            )
+            extra = {
+                "val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys),
+                "val_subscene_pairs_together": rollout.share_pairs_together,
+            }
+            self._evaluate(run, "hybrid", prediction, extra)
             if self.test:
                 test_keys = self._key_positions(dl, run, "test")
                 test_rollout = rl.rollout(self.test, test_keys, "RL rollouts, test")
-                reach = {"test_goal_reach_rate": self._goal_reach(test_rollout.trajectories, test_keys)}
-                self._evaluate(run, "hybrid", test_rollout.prediction(), reach, split="test")
+                test_extra = {
+                    "test_goal_reach_rate": self._goal_reach(test_rollout.trajectories, test_keys),
+                    "test_subscene_pairs_together": test_rollout.share_pairs_together,
+                }
+                self._evaluate(run, "hybrid", test_rollout.prediction(), test_extra, split="test")
             dl_prediction = dl.predict(self.val)
             self._record(run, keys, rollout, dl_prediction)
             scenes = pick_scenes(self.val, min(3, len(self.val)))

@@ -22,7 +22,7 @@ from hybrid.data.scene import Scene
 from hybrid.eval import metrics
 from hybrid.eval.baselines import agent_states, rows_by_scene
 from hybrid.eval.config import EvalConfig
-from hybrid.eval.prediction import Prediction
+from hybrid.eval.prediction import Prediction, joint_samples
 
 AGENT_COLUMNS = ("minADE", "minFDE", "miss", "brier_minFDE")
 ID_COLUMNS = ("scene_id", "agent_id")
@@ -39,9 +39,13 @@ def evaluate(
     - DAC: the leaderboard's drivable-area compliance by default (`cfg.dac_agents=focal`: the focal agents, every
       mode), over the scenes that have a drivable area; DAC_all the same over every predicted agent. The keys
       are absent when no scene has a drivable area (absent, never a made-up 1.0).
-    - collision_rate: pooled pairs of predicted agents whose top-1 modes come closer than
-      `cfg.collision_distance` at the same step (see `metrics.collision_rate`); absent when no
-      scene has two predicted agents.
+    - collision_rate: on the joint samples (`prediction.joint_samples`: joint sample r is every
+      agent's rank-r mode, the one the RL rollout simulates together), the pooled pairs of predicted
+      agents that come closer than `cfg.collision_distance` at the same step, over every scene and
+      joint sample; absent when no scene has two predicted agents.
+    - overlap_rate: share of (focal agent, joint sample) pairs in which the focal agent's trajectory
+      comes within `cfg.collision_distance` of another predicted agent's trajectory in the same
+      joint sample at the same step (`metrics.joint_overlap_counts`).
     - feasible_rate: share of all predicted trajectories (every agent, every mode) that pass
       `metrics.kinematic_feasibility`, starting from the velocity fitted over the last
       `cfg.velocity_window` observed positions (`baselines.agent_states`): a source whose velocity
@@ -96,7 +100,7 @@ def scene_level_metrics(
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Each scene-level metric as (rate per scene, count it is a rate over), NaN and 0 where a scene has none."""
     num = len(scenes)
-    out = {name: (np.full(num, np.nan), np.zeros(num)) for name in ("DAC", "DAC_all", "collision_rate")}
+    out = {name: (np.full(num, np.nan), np.zeros(num)) for name in ("DAC", "DAC_all", "collision_rate", "overlap_rate")}
     states = agent_states(scenes, prediction.scene_index, prediction.agent_index, cfg.velocity_window)
     feasible = metrics.kinematic_feasibility(
         prediction.trajectories,
@@ -119,10 +123,12 @@ def scene_level_metrics(
                 chosen = compliance if mask is None else compliance[mask]
                 if chosen.size:
                     out[name][0][s], out[name][1][s] = chosen.mean(), chosen.size
-        top1 = metrics.top1_trajectories(trajectories, prediction.probabilities[rows])
-        colliding, pairs = metrics.colliding_pairs(top1, cfg.collision_distance)
-        if pairs:
-            out["collision_rate"][0][s], out["collision_rate"][1][s] = colliding / pairs, pairs
+        compatibility = scene_compatibility(
+            trajectories, prediction.probabilities[rows], scene.agents.focal[agents], cfg.collision_distance
+        )
+        for name, (hits, count) in zip(("collision_rate", "overlap_rate"), compatibility, strict=True):
+            if count:
+                out[name][0][s], out[name][1][s] = hits / count, count
         if rows.size:
             out["feasible_rate"][0][s], out["feasible_rate"][1][s] = feasible[rows].mean(), feasible[rows].size
     return out
@@ -196,6 +202,21 @@ def table_means(table: pd.DataFrame) -> dict[str, float]:
         if weights.sum() > 0:
             out[column] = float(np.nansum(scenes[column].to_numpy(float) * weights) / weights.sum())
     return out
+
+
+def scene_compatibility(
+    trajectories: np.ndarray, probabilities: np.ndarray, focal: np.ndarray, collision_distance: float
+) -> tuple[tuple[int, int], tuple[int, int]]:
+    """One scene's `(colliding, pairs)` and `(overlapping, focal samples)` counts on its joint samples.
+
+    `trajectories` [M, K, F, 2] and `probabilities` [M, K] of the scene's predicted agents, `focal` [M]:
+    the per-scene numerators and denominators that `evaluate` pools into collision_rate and overlap_rate.
+    """
+    joint = joint_samples(trajectories, probabilities)
+    return (
+        metrics.joint_collision_counts(joint, collision_distance),
+        metrics.joint_overlap_counts(joint, focal, collision_distance),
+    )
 
 
 def _check_prediction(prediction: Prediction, scenes: list[Scene]) -> None:

@@ -1,0 +1,25 @@
+# Table 1 analogue on the dense-interaction synthetic preset (`data=synthetic_dense`: junctions, queues, merges),
+# beside the default data's table1_main, with the same rows, columns and claims. The paper column is context, as
+# in table1_main.
+name: main_table_dense
+title: "Table 1 (analogue) on the dense-interaction preset: all predictors on the same val split"
+experiment: main_table_dense
+report: table1_main_dense
+command: python -m hybrid.train -m ablation=main_table_dense
+paper_source: {data: av1, split: test, label: AV1 test}
+columns: [minADE, minFDE, MR, DAC, DAC_all, brier_minFDE, collision_rate, overlap_rate, feasible_rate]
+rows:
+  - {key: cv, label: Constant velocity}
+  - {key: lane_follow, label: Lane-following}
+  - {key: dl, label: DL only (decoder trajectories)}
+  - {key: dl_spline, label: DL key positions + spline}
+  - key: hybrid
+    label: Hybrid DL + RL (the paper's)
+    paper: {minADE: 0.8046, minFDE: 1.2461, MR: 0.1392, DAC: 0.9905}
+claims:
+  - {claim: "Hybrid improves DAC over DL-only (focal agent, every mode)", better: hybrid, worse: dl, metric: DAC}
+  - {claim: "Hybrid improves scene compatibility (collision rate) over DL-only", better: hybrid, worse: dl,
+     metric: collision_rate}
+  - {claim: "Hybrid: the learned RL stage beats a non-learned tracker on the same DL key positions", better: hybrid,
+     worse: dl_tracker, metric: minADE}
+  - {claim: "DL (our check): the DL stage beats constant velocity", better: dl, worse: cv, metric: minFDE}
