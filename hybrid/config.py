@@ -15,7 +15,18 @@ from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, Tr
 from hybrid.validation import check_choice, check_range
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
-ROWS = ("cv", "lane_follow", "dl", "dl_spline", "dl_tracker", "hybrid", "rl", "spline", "tracker")
+ROWS = (
+    "cv",
+    "lane_follow",
+    "dl",
+    "dl_spline",
+    "dl_nocalib_spline",
+    "dl_tracker",
+    "hybrid",
+    "rl",
+    "spline",
+    "tracker",
+)
 
 
 @dataclass

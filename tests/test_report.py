@@ -84,7 +84,15 @@ RL_MEANS = {
     "spline": 0.81,
     "tracker": 0.5,
 }
-MAIN_MEANS = {"cv": 2.0, "lane_follow": 1.9, "dl": 1.0, "dl_spline": 1.1, "dl_tracker": 1.05, "hybrid": 0.99}
+MAIN_MEANS = {
+    "cv": 2.0,
+    "lane_follow": 1.9,
+    "dl": 1.0,
+    "dl_spline": 1.1,
+    "dl_nocalib_spline": 1.15,
+    "dl_tracker": 1.05,
+    "hybrid": 0.99,
+}
 
 
 def fabricate_store(uri: str, tmp: Path, seeds=(0, 1)) -> None:
