@@ -166,7 +166,7 @@ class StageRunner:
             initial = evaluate(
                 untrained.rollout(self.val, keys, "RL rollouts, untrained").prediction(), self.val, cfg.eval
             )
-            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts, trained")
+            rollout = self._rl_predictor(run, row).rollout(self.val, keys, "RL rollouts, trained")
             extra = {f"val_untrained_{k}": v for k, v in initial.items()}
             extra["val_goal_reach_rate"] = self._goal_reach(rollout.trajectories, keys)
             self._evaluate(run, row, rollout.prediction(), extra)
@@ -183,7 +183,7 @@ class StageRunner:
         with self._row_run("hybrid") as run:
             dl = self._dl_predictor(run)
             keys = self._key_positions(dl, run)
-            rollout = self._rl_predictor(run).rollout(self.val, keys, "RL rollouts")
+            rollout = self._rl_predictor(run, "hybrid").rollout(self.val, keys, "RL rollouts")
             prediction = rollout.prediction()
             self._evaluate(
                 run, "hybrid", prediction, {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
@@ -249,15 +249,15 @@ class StageRunner:
         run.log_metrics({f"{prefix}{k}": v for k, v in stats.items()})
         return keys
 
-    def _rl_predictor(self, run: Run) -> RLPredictor:
+    def _rl_predictor(self, run: Run, row: str) -> RLPredictor:
         cfg = self.cfg
         model = rl_output_dir(cfg) / "policy.zip"
         with file_lock(model.parent.with_name(f"{model.parent.name}.lock")):
-            self._ensure_rl_policy(model, run)
+            self._ensure_rl_policy(model, run, row)
         run.log_artifact(model, "rl")
         return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
 
-    def _ensure_rl_policy(self, model: Path, run: Run) -> None:
+    def _ensure_rl_policy(self, model: Path, run: Run, row: str) -> None:
         from hybrid.rl.ppo import train_policy
 
         cfg = self.cfg
@@ -276,18 +276,33 @@ class StageRunner:
                 seed=cfg.seed,
                 out_dir=model.parent,
                 log_metrics=run.log_metrics,
+                label=f"PPO {row}",
+                evaluate_checkpoint=self._checkpoint_evaluator(),
             )
             if trained != model:
                 trained.replace(model)
             run.log_metrics({"rl_train_seconds": time.perf_counter() - started})
 
+    def _checkpoint_evaluator(self):
+        """Val minADE of a policy mid-training: deterministic rollouts with ground-truth keys on the first
+        `rl.checkpoint_eval_scenes` val scenes (the split's order, the same subset for every seed and row)."""
+        cfg = self.cfg
+        scenes = self.val[: cfg.rl.checkpoint_eval_scenes]
+        keys = self._ground_truth_keys(scenes)
+
+        def evaluate_policy(policy) -> float:
+            predictor = RLPredictor(None, cfg.policy, cfg.env, cfg.reward, cfg.rl, policy=policy)
+            return evaluate(predictor.predict(scenes, keys), scenes, cfg.eval)["minADE"]
+
+        return evaluate_policy
+
     def _goal_reach(self, trajectories: np.ndarray, keys: KeyPositions) -> float:
         return goal_reach_rate(trajectories, keys.calibrated, keys.steps, self.cfg.eval.miss_threshold)
 
-    def _ground_truth_keys(self) -> KeyPositions:
+    def _ground_truth_keys(self, scenes: list[Scene] | None = None) -> KeyPositions:
         from hybrid.rl.subscene import ground_truth_key_positions
 
-        return ground_truth_key_positions(self.val, self.cfg.rl.key_steps)
+        return ground_truth_key_positions(self.val if scenes is None else scenes, self.cfg.rl.key_steps)
 
     def _artifact_dir(self, run: Run) -> Path:
         path = self.work_dir / "artifacts" / run.run_id

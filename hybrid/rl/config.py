@@ -17,6 +17,9 @@ class PolicyConfig:
     feedforward_dim: int = 128  # width of the Transformer's pointwise feed-forward blocks
     lane_tokens: str = "lane"  # lane: nodes max-pooled per lane into one token | node: one token per node
     cpu_attention_kernel: str = "math"  # math | auto (PyTorch's own dispatch, the fused flash kernel); GPUs: auto
+    # true: the Transformer's layers run through a short functional forward (hybrid/rl/policy.py; the same math,
+    # less Python per layer); false: nn.TransformerEncoder/Decoder (and cpu_attention_kernel) as they are
+    lean_forward: bool = True
     net_arch: list[int] = field(default_factory=lambda: [64, 64])  # actor and critic MLP heads (SB3 net_arch)
     # initial log std of the Gaussian action: std 0.37 of the bound; SB3's 0 (std 1) explores so wildly that
     # the smoothness and boundary penalties swamp the goal term early in a CPU-sized training
@@ -114,6 +117,14 @@ class RLConfig:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     num_threads: int = 2  # torch intra-op threads for training and rollouts
+    device: str = "cpu"  # torch device of PPO training and of the rollouts (cpu, cuda, cuda:1, ...)
+    # lean: our own minibatch loop over tensors made once per rollout (same math as SB3's) | sb3: SB3's PPO.train
+    update: str = "lean"
+    precision: str = "fp32"  # fp32 | bf16 (autocast of the update's forward pass; README "Deviations")
+    # agent-steps between deterministic rollouts of the current policy on a fixed val subset (metric
+    # checkpoint_val_minADE); 0 turns them off
+    checkpoint_eval_every: int = 10_000
+    checkpoint_eval_scenes: int = 50  # the first val scenes (the split's own order: the same for every seed)
 
     def __post_init__(self) -> None:
         check_range("rl.train_fraction", self.train_fraction, 0.0, 1.0)
@@ -137,3 +148,13 @@ class RLConfig:
         check_range("rl.vf_coef", self.vf_coef, 0.0)
         check_range("rl.max_grad_norm", self.max_grad_norm, 0.0)
         check_range("rl.num_threads", self.num_threads, 1, 256)
+        if not self.device or self.device.split(":")[0] not in ("cpu", "cuda", "mps", "xpu"):
+            raise ConfigError(f"config key 'rl.device' = {self.device!r} must be a torch device (cpu, cuda, cuda:N)")
+        check_choice("rl.update", self.update, ("lean", "sb3"))
+        check_choice("rl.precision", self.precision, ("fp32", "bf16"))
+        if self.precision != "fp32" and self.update == "sb3":
+            raise ConfigError(
+                "config key 'rl.precision' = 'bf16' needs rl.update = 'lean' (SB3's loop has no autocast)"
+            )
+        check_range("rl.checkpoint_eval_every", self.checkpoint_eval_every, 0)
+        check_range("rl.checkpoint_eval_scenes", self.checkpoint_eval_scenes, 1)

@@ -13,6 +13,11 @@ SB3's MlpExtractor (`net_arch`) then puts the actor and critic heads on top.
 On CPU the attention runs on PyTorch's math kernel (`policy.cpu_attention_kernel=math`): with ~17 masked
 tokens the fused flash kernel makes the PPO update about 1.4× and PPO end to end about 1.25× slower
 (benchmarks/bench_rl.py measures PPO both ways).
+With `lean_forward` (the default) the same layers' parameters run through a short functional forward
+(`_lean_forward`) instead of nn.TransformerEncoder/Decoder: the same math (pre-norm layers, ReLU feed-forward,
+masked softmax attention), without nn.MultiheadAttention's per-call argument checks and mask conversions,
+and the decoder's self-attention over its single query token reduces to the value projection exactly
+(softmax over one key is 1). State dicts are the same either way.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from typing import Any
 
 import gymnasium as gym
 import torch
+import torch.nn.functional as F
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 from torch.nn.attention import SDPBackend, sdpa_kernel
@@ -47,6 +53,7 @@ class SubSceneTransformer(BaseFeaturesExtractor):
         feedforward_dim: int = 128,
         lane_tokens: str = "lane",
         cpu_attention_kernel: str = "math",
+        lean_forward: bool = True,
     ) -> None:
         super().__init__(observation_space, features_dim=dim)
         spaces = observation_space.spaces
@@ -69,13 +76,22 @@ class SubSceneTransformer(BaseFeaturesExtractor):
         )
         self.decoder = nn.TransformerDecoder(layer(nn.TransformerDecoderLayer), num_decoder_layers)
         self.norm = nn.LayerNorm(dim)
+        self.num_heads = num_heads
+        self.lean_forward = lean_forward
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        on_cpu = observations["motion"].device.type == "cpu"
+        context, padding, motion = self._tokens(observations)
+        if self.lean_forward:
+            return self._lean_forward(context, padding, motion)
+        on_cpu = motion.device.type == "cpu"
         with sdpa_kernel(SDPBackend.MATH) if on_cpu and self.math_kernel_on_cpu else nullcontext():
-            return self._forward(observations)
+            if self.encoder is not None:
+                context = self.encoder(context, src_key_padding_mask=padding)
+            decoded = self.decoder(motion, context, memory_key_padding_mask=padding)
+        return self.norm(decoded[:, 0])
 
-    def _forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+    def _tokens(self, observations: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Context tokens [B, T, d], their padding flags [B, T] (True: ignore) and the query [B, 1, d]."""
         motion = self.motion_embed(observations["motion"]).unsqueeze(1)  # [B, 1, d]
         nodes = self.node_embed(observations["lanes"])  # [B, Lm, P, d]
         lane_padding = observations["lanes_mask"] < 0.5  # [B, Lm]
@@ -97,10 +113,44 @@ class SubSceneTransformer(BaseFeaturesExtractor):
             ],
             dim=1,
         )
-        if self.encoder is not None:
-            context = self.encoder(context, src_key_padding_mask=padding)
-        decoded = self.decoder(motion, context, memory_key_padding_mask=padding)
-        return self.norm(decoded[:, 0])
+        return context, padding, motion
+
+    def _attend(
+        self, query: torch.Tensor, keys: torch.Tensor, values: torch.Tensor, bias: torch.Tensor
+    ) -> torch.Tensor:
+        """Multi-head softmax attention [B, Q, d] with an additive key bias [B, 1, 1, T] (0 or -inf)."""
+        batch, length, dim = query.shape
+        heads = self.num_heads
+
+        def split(x: torch.Tensor) -> torch.Tensor:
+            return x.view(batch, -1, heads, dim // heads).transpose(1, 2)
+
+        q, k, v = split(query), split(keys), split(values)
+        scores = torch.matmul(q * (dim // heads) ** -0.5, k.transpose(-2, -1)) + bias
+        return torch.matmul(scores.softmax(dim=-1), v).transpose(1, 2).reshape(batch, length, dim)
+
+    def _lean_forward(self, context: torch.Tensor, padding: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
+        """The encoder and decoder stacks, functionally, on the layers' own parameters (module docstring)."""
+        bias = torch.zeros(padding.shape, dtype=context.dtype, device=context.device)
+        bias = bias.masked_fill(padding, float("-inf"))[:, None, None, :]
+        dim = context.shape[-1]
+        for layer in self.encoder.layers if self.encoder is not None else ():
+            attention = layer.self_attn
+            q, k, v = F.linear(layer.norm1(context), attention.in_proj_weight, attention.in_proj_bias).chunk(3, -1)
+            context = context + attention.out_proj(self._attend(q, k, v, bias))
+            context = context + layer.linear2(F.relu(layer.linear1(layer.norm2(context))))
+        x = motion
+        for layer in self.decoder.layers:
+            attention = layer.self_attn  # one query token: its softmax weight is 1, the output is its value
+            value = F.linear(layer.norm1(x), attention.in_proj_weight[2 * dim :], attention.in_proj_bias[2 * dim :])
+            x = x + attention.out_proj(value)
+            attention = layer.multihead_attn
+            weight, in_bias = attention.in_proj_weight, attention.in_proj_bias
+            q = F.linear(layer.norm2(x), weight[:dim], in_bias[:dim])
+            k, v = F.linear(context, weight[dim:], in_bias[dim:]).chunk(2, -1)
+            x = x + attention.out_proj(self._attend(q, k, v, bias))
+            x = x + layer.linear2(F.relu(layer.linear1(layer.norm3(x))))
+        return self.norm(x[:, 0])
 
 
 class KeyWiseMLP(BaseFeaturesExtractor):
@@ -152,6 +202,7 @@ def policy_kwargs(cfg: PolicyConfig) -> dict[str, Any]:
             "feedforward_dim": cfg.feedforward_dim,
             "lane_tokens": cfg.lane_tokens,
             "cpu_attention_kernel": cfg.cpu_attention_kernel,
+            "lean_forward": cfg.lean_forward,
         },
         "net_arch": net_arch,
         "log_std_init": cfg.log_std_init,

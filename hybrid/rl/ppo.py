@@ -1,4 +1,13 @@
-"""PPO training of the shared sub-scene policy (Stable-Baselines3) on a fraction of the training scenes."""
+"""PPO training of the shared sub-scene policy (Stable-Baselines3) on a fraction of the training scenes.
+
+`HybridPPO` is SB3's PPO with its own update (`rl.update=lean`, default): the rollout buffer becomes
+flat tensors once per rollout, each minibatch is one index into them, the Gaussian log-likelihood and
+entropy are computed in closed form (SB3's formulas, without a torch.distributions object per
+minibatch) and the loss statistics stay tensors until the update ends (no `.item()` per minibatch).
+The math is SB3's PPO.train (clipped surrogate, unclipped value loss, per-minibatch advantage
+normalisation, global grad-norm clipping); `rl.update=sb3` runs SB3's own loop. `rl.precision=bf16`
+autocasts the policy's forward pass of the update to bfloat16 (the losses stay fp32).
+"""
 
 from __future__ import annotations
 
@@ -6,11 +15,18 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.utils import explained_variance
+from tqdm.auto import tqdm
 
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions
@@ -21,8 +37,161 @@ from hybrid.rl.pool import build_pool
 from hybrid.rl.subscene import ground_truth_key_positions
 
 MetricsLogger = Callable[[dict[str, float], int], None]
+CheckpointEvaluator = Callable[[ActorCriticPolicy], float]  # the current policy -> val minADE on a fixed subset
+_HALF_LOG_2PI = 0.5 * float(np.log(2 * np.pi))
 MODEL_FILE = "policy.zip"
 CHECKPOINT_FILE = "checkpoint.zip"  # the model mid-training; a rerun in the same out_dir resumes from it
+
+
+class HybridPPO(PPO):
+    """SB3's PPO with the lean update of the module docstring (`update="lean"`) and optional bf16 autocast."""
+
+    def __init__(self, *args: Any, update: str = "lean", precision: str = "fp32", **kwargs: Any) -> None:
+        self.update, self.precision = update, precision  # before super(): saved with the model, restored on load
+        super().__init__(*args, **kwargs)
+
+    def train(self) -> None:
+        if self.update == "sb3":
+            super().train()
+            return
+        policy = self.policy
+        if not isinstance(policy.action_dist, DiagGaussianDistribution) or policy.squash_output:
+            raise ValueError("the lean PPO update needs a Box action space with a diagonal Gaussian (no gSDE)")
+        policy.set_training_mode(True)
+        self._update_learning_rate(policy.optimizer)
+        clip_range = float(self.clip_range(self._current_progress_remaining))  # type: ignore[operator]
+        if self.clip_range_vf is not None:
+            raise ValueError("the lean PPO update has no value-function clipping (SB3's clip_range_vf)")
+        buffer = self.rollout_buffer
+
+        def flat(array: np.ndarray) -> torch.Tensor:
+            return torch.as_tensor(RolloutBuffer.swap_and_flatten(array), device=self.device)
+
+        observations = {key: flat(value) for key, value in buffer.observations.items()}  # type: ignore[union-attr]
+        actions = flat(buffer.actions)
+        old_log_prob, advantages, returns = (
+            flat(a).flatten() for a in (buffer.log_probs, buffer.advantages, buffer.returns)
+        )
+        size = len(actions)
+        parameters = [p for p in policy.parameters() if p.requires_grad]
+        statistics = []  # per minibatch: policy loss, value loss, entropy loss, clip fraction, approx KL
+        loss = torch.zeros(())
+        for _ in range(self.n_epochs):
+            order = torch.as_tensor(np.random.permutation(size), device=self.device)  # SB3's draw, epoch by epoch
+            stop = False
+            for start in range(0, size, self.batch_size):
+                index = order[start : start + self.batch_size]
+                values, log_prob, entropy = self._evaluate(
+                    {k: v[index] for k, v in observations.items()}, actions[index]
+                )
+                advantage = advantages[index]
+                if self.normalize_advantage and len(advantage) > 1:
+                    advantage = (advantage - advantage.mean()) / (advantage.std() + 1e-8)
+                log_ratio = log_prob - old_log_prob[index]
+                ratio = torch.exp(log_ratio)
+                policy_loss = -torch.min(
+                    advantage * ratio, advantage * torch.clamp(ratio, 1 - clip_range, 1 + clip_range)
+                ).mean()
+                value_loss = F.mse_loss(returns[index], values)
+                entropy_loss = -torch.mean(entropy)
+                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                with torch.no_grad():
+                    approx_kl = torch.mean((ratio - 1) - log_ratio)
+                    clipped = torch.mean((torch.abs(ratio - 1) > clip_range).float())
+                    statistics.append(torch.stack([policy_loss, value_loss, entropy_loss, clipped, approx_kl]))
+                if self.target_kl is not None and approx_kl.item() > 1.5 * self.target_kl:
+                    stop = True
+                    break
+                policy.optimizer.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(parameters, self.max_grad_norm)
+                policy.optimizer.step()
+            self._n_updates += 1
+            if stop:
+                break
+        means = torch.stack(statistics).mean(dim=0).tolist()
+        for name, value in zip(
+            ("policy_gradient_loss", "value_loss", "entropy_loss", "clip_fraction", "approx_kl"), means, strict=True
+        ):
+            self.logger.record(f"train/{name}", value)
+        self.logger.record("train/loss", loss.item())
+        self.logger.record(
+            "train/explained_variance", explained_variance(buffer.values.flatten(), buffer.returns.flatten())
+        )
+        self.logger.record("train/std", torch.exp(policy.log_std).mean().item())
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+
+    def _evaluate(
+        self, observations: dict[str, torch.Tensor], actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Values [B], log-likelihoods [B] and entropies [B] of `actions`: SB3's evaluate_actions in closed form."""
+        policy = self.policy
+        with torch.autocast(self.device.type, torch.bfloat16, enabled=self.precision == "bf16"):
+            latent_pi, latent_vf = policy.mlp_extractor(policy.extract_features(observations))
+            mean = policy.action_net(latent_pi)
+            values = policy.value_net(latent_vf)
+        mean, values = mean.float(), values.float().flatten()
+        log_std = policy.log_std
+        std = torch.ones_like(mean) * log_std.exp()
+        log_prob = (-((actions - mean) ** 2) / (2 * std**2) - std.log() - _HALF_LOG_2PI).sum(dim=1)
+        entropy = (0.5 + _HALF_LOG_2PI + std.log()).sum(dim=1)
+        return values, log_prob, entropy
+
+
+class ProgressCallback(BaseCallback):
+    """A labelled progress bar over the agent-steps of this `learn` call (SB3's own bar has no label)."""
+
+    def __init__(self, label: str | None) -> None:
+        super().__init__()
+        self.label = label
+        self.bar: Any = None
+
+    def _on_training_start(self) -> None:
+        total = self.locals["total_timesteps"] - self.model.num_timesteps
+        self.bar = tqdm(total=total, desc=self.label, unit="agent-step", disable=self.label is None)
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
+
+
+class CheckpointEvalCallback(BaseCallback):
+    """Every `every` agent-steps, at the end of a rollout, logs `checkpoint_val_minADE` of the current policy
+    (deterministic, on a fixed val subset) with step = the agent-steps trained so far."""
+
+    def __init__(self, evaluate: CheckpointEvaluator, every: int, log_metrics: MetricsLogger | None) -> None:
+        super().__init__()
+        self.evaluate, self.every, self.log_metrics = evaluate, every, log_metrics
+        self.next_at = every
+
+    def _on_training_start(self) -> None:
+        self.next_at = (self.num_timesteps // self.every + 1) * self.every  # a resumed run keeps the grid
+
+    def _on_rollout_start(self) -> None:  # the previous rollout's update has run: num_timesteps are trained
+        if self.num_timesteps >= self.next_at:
+            self._log()
+
+    def _on_training_end(self) -> None:
+        if self.num_timesteps >= self.next_at:
+            self._log()
+
+    def _log(self) -> None:
+        started = time.perf_counter()
+        was_training = self.model.policy.training
+        self.model.policy.set_training_mode(False)
+        min_ade = self.evaluate(self.model.policy)
+        self.model.policy.set_training_mode(was_training)
+        seconds = time.perf_counter() - started
+        if self.log_metrics is not None:
+            self.log_metrics({"checkpoint_val_minADE": min_ade, "checkpoint_eval_seconds": seconds}, self.num_timesteps)
+        self.next_at = (self.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        return True
 
 
 class MetricsCallback(BaseCallback):
@@ -128,8 +297,8 @@ def scene_dt(scenes: list[Scene]) -> float:
     return rates.pop()
 
 
-def make_model(env: SubSceneVecEnv, policy_cfg: PolicyConfig, rl_cfg: RLConfig, seed: int) -> PPO:
-    return PPO(
+def make_model(env: SubSceneVecEnv, policy_cfg: PolicyConfig, rl_cfg: RLConfig, seed: int) -> HybridPPO:
+    return HybridPPO(
         "MultiInputPolicy",
         env,
         learning_rate=rl_cfg.learning_rate,
@@ -144,8 +313,10 @@ def make_model(env: SubSceneVecEnv, policy_cfg: PolicyConfig, rl_cfg: RLConfig, 
         max_grad_norm=rl_cfg.max_grad_norm,
         policy_kwargs=policy_kwargs(policy_cfg),
         seed=seed,
-        device="cpu",
+        device=rl_cfg.device,
         verbose=0,
+        update=rl_cfg.update,
+        precision=rl_cfg.precision,
     )
 
 
@@ -161,13 +332,17 @@ def train_policy(
     log_metrics: MetricsLogger | None = None,
     progress: bool = True,
     checkpoint_every: int = 5,
+    label: str = "PPO",
+    evaluate_checkpoint: CheckpointEvaluator | None = None,
 ) -> Path:
     """Train PPO on sub-scenes of `rl.train_fraction` of `scenes`; returns the saved model zip.
 
     `key_positions=None` builds the episodes from the ground-truth key positions (the paper's setting).
     Every `checkpoint_every` rollouts the model is saved to `out_dir/checkpoint.zip`; a call that
     finds one resumes from it (the environment's random stream restarts, so a resumed run is not
-    bit-identical to an uninterrupted one).
+    bit-identical to an uninterrupted one). With `evaluate_checkpoint`, every `rl.checkpoint_eval_every`
+    agent-steps the current policy is evaluated and `checkpoint_val_minADE` logged through `log_metrics`.
+    The progress bar is named `label`.
     """
     if checkpoint_every < 1:
         raise ValueError(f"checkpoint_every = {checkpoint_every} must be at least 1 rollout")
@@ -184,13 +359,18 @@ def train_policy(
     checkpoint = out_dir / CHECKPOINT_FILE
     resumed = checkpoint.exists()
     if resumed:  # a killed run left it: continue its timestep count and optimiser state
-        model = PPO.load(checkpoint, env=env, device="cpu")
+        model = HybridPPO.load(checkpoint, env=env, device=rl_cfg.device)
+        model.update, model.precision = rl_cfg.update, rl_cfg.precision
         remaining = max(rl_cfg.total_timesteps - model.num_timesteps, 0)
     else:
         model = make_model(env, policy_cfg, rl_cfg, seed)
         remaining = rl_cfg.total_timesteps
-    callbacks = [MetricsCallback(log_metrics), CheckpointCallback(checkpoint, checkpoint_every)]
-    model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=not resumed)
+    callbacks: list[BaseCallback] = [MetricsCallback(log_metrics), CheckpointCallback(checkpoint, checkpoint_every)]
+    if evaluate_checkpoint is not None and rl_cfg.checkpoint_eval_every > 0:
+        callbacks.append(CheckpointEvalCallback(evaluate_checkpoint, rl_cfg.checkpoint_eval_every, log_metrics))
+    if progress:
+        callbacks.append(ProgressCallback(label))
+    model.learn(remaining, callback=callbacks, reset_num_timesteps=not resumed)
     path = out_dir / MODEL_FILE
     save_atomically(model, path)
     checkpoint.unlink(missing_ok=True)

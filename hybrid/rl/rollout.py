@@ -14,7 +14,7 @@ from typing import ClassVar
 import numpy as np
 import torch
 from stable_baselines3 import PPO
-from stable_baselines3.common.policies import BasePolicy, MultiInputActorCriticPolicy
+from stable_baselines3.common.policies import ActorCriticPolicy, MultiInputActorCriticPolicy
 from tqdm.auto import tqdm
 
 from hybrid.data.scene import Scene
@@ -62,21 +62,28 @@ class RLPredictor:
         reward_cfg: RewardConfig,
         rl_cfg: RLConfig,
         seed: int = 0,
+        policy: ActorCriticPolicy | None = None,
     ) -> None:
+        """`model_path` None with no `policy`: the initial weights of `seed`; a given `policy` is used as it is
+        (training's checkpoint evaluations) and put back in training mode by its owner."""
         self.env_cfg, self.reward_cfg, self.rl_cfg = env_cfg, reward_cfg, rl_cfg
         torch.set_num_threads(rl_cfg.num_threads)
         kind = f"rl_{policy_cfg.name}{'_kin' if env_cfg.kinematics else ''}"
-        if model_path is None:
+        self.device = torch.device(rl_cfg.device)
+        if policy is not None:
+            self.policy: ActorCriticPolicy = policy
+            self.name = kind
+        elif model_path is None:
             torch.manual_seed(seed)
-            self.policy: BasePolicy = MultiInputActorCriticPolicy(
+            self.policy = MultiInputActorCriticPolicy(
                 observation_space(env_cfg),
                 action_space(),
                 lambda _: rl_cfg.learning_rate,
                 **policy_kwargs(policy_cfg),
-            )
+            ).to(self.device)
             self.name = f"{kind}_untrained"
         else:
-            self.policy = PPO.load(str(model_path), device="cpu").policy
+            self.policy = PPO.load(str(model_path), device=self.device).policy
             self.name = kind
         self.policy.set_training_mode(False)
 
@@ -101,8 +108,12 @@ class RLPredictor:
         actions = np.empty((count, 2), np.float32)
         with torch.inference_mode():
             for lo in range(0, count, _POLICY_CHUNK):
-                chunk = {key: torch.as_tensor(value[lo : lo + _POLICY_CHUNK]) for key, value in observation.items()}
-                actions[lo : lo + _POLICY_CHUNK] = self.policy._predict(chunk, deterministic=True).numpy()
+                chunk = {
+                    key: torch.as_tensor(value[lo : lo + _POLICY_CHUNK], device=self.device)
+                    for key, value in observation.items()
+                }
+                mean = self.policy.get_distribution(chunk).get_actions(deterministic=True)
+                actions[lo : lo + _POLICY_CHUNK] = mean.cpu().numpy()
         return np.clip(actions, -1.0, 1.0)
 
     def rollout(self, scenes: list[Scene], key_positions: KeyPositions, label: str | None = None) -> RolloutResult:

@@ -132,3 +132,68 @@ def test_ppo_learns_to_match_a_changed_speed_with_the_time_aware_goal(tmp_path):
     untrained = final_key_error(RLPredictor.untrained(policy_cfg, ENV, reward_cfg, rl_cfg))
     trained = final_key_error(RLPredictor(model, policy_cfg, ENV, reward_cfg, rl_cfg))
     assert trained < 0.9 * untrained, (trained, untrained)
+
+
+@pytest.mark.parametrize("lane_tokens", ["lane", "node"])
+def test_lean_forward_computes_what_the_transformer_modules_compute(lane_tokens):
+    """The functional forward must be the same function of the same parameters, gradients included."""
+    torch.manual_seed(0)
+    modules = SubSceneTransformer(observation_space(ENV), lane_tokens=lane_tokens, lean_forward=False)
+    lean = SubSceneTransformer(observation_space(ENV), lane_tokens=lane_tokens, lean_forward=True)
+    lean.load_state_dict(modules.state_dict())
+    observation = _random_observation(6)
+    observation["lanes_mask"] = (torch.rand(6, ENV.max_lanes) > 0.4).float()
+    observation["agents_mask"] = (torch.rand(6, ENV.max_agents) > 0.5).float()
+    observation["lanes_mask"][0], observation["agents_mask"][0] = 0.0, 0.0  # only the empty token
+    reference, output = modules(observation), lean(observation)
+    torch.testing.assert_close(output, reference, atol=1e-5, rtol=1e-5)
+    reference.square().sum().backward()
+    output.square().sum().backward()
+    for (name, a), b in zip(modules.named_parameters(), lean.parameters(), strict=True):
+        if a.grad is not None:
+            torch.testing.assert_close(b.grad, a.grad, atol=1e-5, rtol=1e-4, msg=name)
+
+
+def _trained_parameters(tmp_path, rl_cfg: RLConfig, policy_cfg: PolicyConfig, **kwargs) -> torch.Tensor:
+    path = train_policy(
+        [road_scene()], None, policy_cfg, ENV, REWARD, rl_cfg, seed=0, out_dir=tmp_path, progress=False, **kwargs
+    )
+    policy = RLPredictor(path, policy_cfg, ENV, REWARD, rl_cfg).policy
+    return torch.cat([p.detach().flatten() for p in policy.parameters()])
+
+
+def test_lean_update_trains_what_sb3s_update_trains(tmp_path):
+    """Same draws, same losses, same optimiser steps: the parameters after training agree to rounding."""
+    policy_cfg = PolicyConfig(lean_forward=False)
+    sb3 = _trained_parameters(tmp_path / "sb3", dataclasses.replace(TINY, update="sb3"), policy_cfg)
+    lean = _trained_parameters(tmp_path / "lean", dataclasses.replace(TINY, update="lean"), policy_cfg)
+    initial = torch.cat(
+        [p.detach().flatten() for p in RLPredictor.untrained(policy_cfg, ENV, REWARD, TINY).policy.parameters()]
+    )
+    assert not torch.allclose(sb3, initial)  # it trained
+    torch.testing.assert_close(lean, sb3, atol=1e-5, rtol=1e-4)
+
+
+def test_bf16_update_trains_to_finite_weights(tmp_path):
+    trained = _trained_parameters(tmp_path, dataclasses.replace(TINY, precision="bf16"), PolicyConfig())
+    assert torch.isfinite(trained).all()
+
+
+def test_checkpoint_evaluations_log_on_their_grid_and_leave_training_unchanged(tmp_path):
+    rl_cfg = dataclasses.replace(TINY, checkpoint_eval_every=128)  # rollouts of 16 × 8 = 128 agent-steps
+    logged, seen = [], []
+
+    def evaluate(policy) -> float:
+        seen.append(policy.training)
+        return 1.5 + len(seen)
+
+    def log(metrics, step):
+        logged.append((step, metrics))
+
+    with_evaluations = _trained_parameters(
+        tmp_path / "a", rl_cfg, PolicyConfig(), evaluate_checkpoint=evaluate, log_metrics=log
+    )
+    checkpoints = [(step, m["checkpoint_val_minADE"]) for step, m in logged if "checkpoint_val_minADE" in m]
+    assert checkpoints == [(128, 2.5), (256, 3.5)] and seen == [False, False]
+    without = _trained_parameters(tmp_path / "b", rl_cfg, PolicyConfig())
+    torch.testing.assert_close(with_evaluations, without, atol=0, rtol=0)
