@@ -1,8 +1,13 @@
 """RL-stage speed: the batched sub-scene VecEnv vs a per-agent gymnasium env, and PPO end to end.
 
-PPO runs with the default profile's settings (`conf/profile/default.yaml`, composed by Hydra), and
-once more with the fused flash attention kernel that `SubSceneTransformer` replaces on CPU, as the
-reference for that choice (`policy.cpu_attention_kernel=auto`). Both envs run the same vehicle model,
+PPO runs with the default profile's settings (`conf/profile/default.yaml` and the policy group, composed
+by Hydra) beside today's eager fp32 reference of the same configuration: SB3's own update loop
+(`rl.update=sb3`) over nn.TransformerEncoder/Decoder (`policy.lean_forward=false`) in fp32. Their ratio
+is `ppo_speedup_vs_eager_fp32`; the runs alternate (reference, default, reference, ...) so that load on
+a shared machine hits both alike, and each figure is the median over the repeats. Each lever is also
+measured alone against the same reference (`ppo_levers`), and the reference runs once more with the
+fused flash attention kernel that the math kernel replaces on CPU (`policy.cpu_attention_kernel=auto`).
+Both envs run the same vehicle model,
 observation and reward code on synthetic scenes; the per-agent env drives one agent per env (the other
 agents of its group replay a constant-velocity motion, so there is no sub-scene reward mixing) and is
 wrapped in SB3's DummyVecEnv, as a plain implementation would be.
@@ -36,7 +41,6 @@ from hybrid.rl.ppo import make_model
 from hybrid.rl.subscene import ground_truth_key_positions
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
-NAIVE_PPO_AGENT_STEPS_PER_S = 730.0  # STACK_NOTES: SB3 PPO + cross-attention extractor over a numpy env
 DT = 0.1
 
 
@@ -176,10 +180,10 @@ def env_agent_steps_per_s(env: VecEnv, steps: int, repeats: int) -> float:
     return statistics.median(rates)
 
 
-def ppo_split(env: VecEnv, rl_cfg: RLConfig, seed: int, policy_cfg: PolicyConfig | None = None) -> dict[str, float]:
+def ppo_split(env: VecEnv, rl_cfg: RLConfig, seed: int, policy_cfg: PolicyConfig) -> dict[str, float]:
     """PPO with the Transformer policy: agent-steps/s end to end and the env / inference / update split."""
     timed = TimedVecEnv(env)
-    model = make_model(timed, policy_cfg or PolicyConfig(name="transformer"), rl_cfg, seed)
+    model = make_model(timed, policy_cfg, rl_cfg, seed)
     seconds = {"collect": 0.0, "update": 0.0}
 
     def timed_call(name: str, function):
@@ -204,19 +208,56 @@ def ppo_split(env: VecEnv, rl_cfg: RLConfig, seed: int, policy_cfg: PolicyConfig
     }
 
 
-def default_profile_rl() -> RLConfig:
-    """The `rl` section of `python -m hybrid.train profile=default`."""
+def default_profile() -> tuple[RLConfig, PolicyConfig]:
+    """The `rl` and `policy` sections of `python -m hybrid.train profile=default row=transformer_kin`."""
     from hydra import compose, initialize_config_dir
 
     from hybrid.config import register_configs, to_config
 
     register_configs()
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
-        return to_config(compose("config", overrides=["profile=default"])).rl
+        config = to_config(compose("config", overrides=["profile=default", "row=transformer_kin"]))
+    return config.rl, config.policy
+
+
+def eager_fp32(rl_cfg: RLConfig, policy_cfg: PolicyConfig) -> tuple[RLConfig, PolicyConfig]:
+    """The same PPO as it ran before the lean update: SB3's loop, the nn.Transformer modules, fp32."""
+    return (
+        dataclasses.replace(rl_cfg, update="sb3", precision="fp32"),
+        dataclasses.replace(policy_cfg, lean_forward=False),
+    )
+
+
+def levers(rl_cfg: RLConfig, policy_cfg: PolicyConfig) -> dict[str, tuple[RLConfig, PolicyConfig]]:
+    """Each change to the eager fp32 reference alone, then the default configuration and its bf16 variant."""
+    base_rl, base_policy = eager_fp32(rl_cfg, policy_cfg)
+    return {
+        "lean_update": (dataclasses.replace(base_rl, update="lean"), base_policy),
+        "lean_forward": (base_rl, dataclasses.replace(base_policy, lean_forward=True)),
+        "bf16_autocast": (dataclasses.replace(base_rl, update="lean", precision="bf16"), base_policy),
+        "lean_update_forward_bf16": (
+            dataclasses.replace(rl_cfg, update="lean", precision="bf16"),
+            dataclasses.replace(policy_cfg, lean_forward=True),
+        ),
+    }
+
+
+def paired_ppo(
+    pool: EpisodePool, env_cfg: EnvConfig, variants: dict[str, tuple[RLConfig, PolicyConfig]], repeats: int
+) -> dict[str, dict[str, float]]:
+    """Every variant's PPO split, median over `repeats` rounds; each round runs every variant once, in turn."""
+    runs: dict[str, list[dict[str, float]]] = {name: [] for name in variants}
+    for seed in range(repeats):
+        for name, (rl_cfg, policy_cfg) in variants.items():
+            runs[name].append(ppo_split(_batched(pool, env_cfg, rl_cfg, rl_cfg.num_envs), rl_cfg, seed, policy_cfg))
+    return {
+        name: {**{key: statistics.median(r[key] for r in done) for key in done[0]}, "repeats": repeats}
+        for name, done in runs.items()
+    }
 
 
 def run(quick: bool = False) -> dict:
-    default = default_profile_rl()
+    default, policy_cfg = default_profile()
     torch.set_num_threads(default.num_threads)
     env_cfg = EnvConfig()
     rl_cfg = dataclasses.replace(default, total_timesteps=(2 if quick else 8) * default.n_steps * default.num_envs)
@@ -232,26 +273,43 @@ def run(quick: bool = False) -> dict:
             "speedup": batched / per_agent,
         }
     ppo_repeats = 1 if quick else 3
-    for name, make in (("batched", _batched), ("per_agent", _per_agent)):
-        runs = [ppo_split(make(pool, env_cfg, rl_cfg, rl_cfg.num_envs), rl_cfg, seed) for seed in range(ppo_repeats)]
-        results[f"ppo_{name}"] = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
-        results[f"ppo_{name}"]["repeats"] = ppo_repeats
-    auto_kernel = PolicyConfig(name="transformer", cpu_attention_kernel="auto")
-    fused = ppo_split(_batched(pool, env_cfg, rl_cfg, rl_cfg.num_envs), rl_cfg, 0, auto_kernel)
-    results["ppo_batched_fused_attention_kernel"] = fused
-    results["math_over_fused_attention_kernel"] = (
-        results["ppo_batched"]["agent_steps_per_s"] / fused["agent_steps_per_s"]
-    )
+    reference = eager_fp32(rl_cfg, policy_cfg)
+    variants = {"eager_fp32": reference, "batched": (rl_cfg, policy_cfg)}
+    if not quick:
+        variants |= levers(rl_cfg, policy_cfg)
+    paired = paired_ppo(pool, env_cfg, variants, ppo_repeats)
+    results["ppo_eager_fp32"], results["ppo_batched"] = paired.pop("eager_fp32"), paired.pop("batched")
+    eager_rate = results["ppo_eager_fp32"]["agent_steps_per_s"]
+    results["ppo_speedup_vs_eager_fp32"] = results["ppo_batched"]["agent_steps_per_s"] / eager_rate
+    results["ppo_levers"] = {
+        name: {
+            "agent_steps_per_s": split["agent_steps_per_s"],
+            "speedup_vs_eager_fp32": split["agent_steps_per_s"] / eager_rate,
+        }
+        for name, split in paired.items()
+    }
+    per_agent_runs = [
+        ppo_split(_per_agent(pool, env_cfg, rl_cfg, rl_cfg.num_envs), rl_cfg, seed, policy_cfg)
+        for seed in range(ppo_repeats)
+    ]
+    results["ppo_per_agent"] = {key: statistics.median(r[key] for r in per_agent_runs) for key in per_agent_runs[0]}
+    results["ppo_per_agent"]["repeats"] = ppo_repeats
+    fused_rl, fused_policy = reference[0], dataclasses.replace(reference[1], cpu_attention_kernel="auto")
+    fused = ppo_split(_batched(pool, env_cfg, fused_rl, fused_rl.num_envs), fused_rl, 0, fused_policy)
+    results["ppo_eager_fused_attention_kernel"] = fused
+    results["math_over_fused_attention_kernel"] = eager_rate / fused["agent_steps_per_s"]
     results["ppo_speedup_vs_per_agent"] = (
         results["ppo_batched"]["agent_steps_per_s"] / results["ppo_per_agent"]["agent_steps_per_s"]
     )
-    results["ppo_speedup_vs_naive_730"] = results["ppo_batched"]["agent_steps_per_s"] / NAIVE_PPO_AGENT_STEPS_PER_S
     results["ppo_config"] = {
         "num_envs": rl_cfg.num_envs,
         "n_steps": rl_cfg.n_steps,
         "batch_size": rl_cfg.batch_size,
         "n_epochs": rl_cfg.n_epochs,
         "total_timesteps": rl_cfg.total_timesteps,
+        "update": rl_cfg.update,
+        "precision": rl_cfg.precision,
+        "lean_forward": policy_cfg.lean_forward,
         "threads": torch.get_num_threads(),
     }
     return results

@@ -36,7 +36,9 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
         exponents = results["scaling"][curve]["exponents"]
         assert all(math.isfinite(b) for b in exponents.values())
     report = out.read_text()
-    assert "| PPO end to end vs naive 730 agent-steps/s |" in report
+    assert "| PPO end to end vs the same PPO with the eager fp32 update |" in report
+    assert "naive 730" not in report and results["rl"]["ppo_config"]["update"] == "lean"
+    assert results["rl"]["ppo_eager_fp32"]["agent_steps_per_s"] > 0
     assert "## Scaling" in report and f"![scaling]({SCALING_FIGURE})" in report
     assert "## `python -m hybrid.train` by stage" in report and "## Argoverse 2 at scale" in report
     av2 = results["av2"]
