@@ -14,5 +14,6 @@ rl:
   n_epochs: 2
   learning_rate: 3.0e-4
   train_fraction: 1.0
+  checkpoint_eval_every: 2048  # two checkpoint evaluations (at 2048 and 4096 agent-steps)
 tracking:
   rerun_scenes: 2

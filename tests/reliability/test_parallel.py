@@ -25,9 +25,10 @@ SWEEP = [
     *TINY,
     *TINY_RL,
     "rl.total_timesteps=128",  # two rollouts: two points in every training metric's history
+    "rl.checkpoint_eval_every=64",  # and two checkpoint evaluations
 ]
 RL_METRICS = {"val_minADE", "val_minFDE", "val_MR", "val_goal_reach_rate", "val_untrained_minADE", "rl_train_seconds"}
-HISTORY = ("rl/value_loss", "rl/agent_steps_per_s")
+HISTORY = ("rl/value_loss", "rl/agent_steps_per_s", "checkpoint_val_minADE")
 
 
 @pytest.fixture

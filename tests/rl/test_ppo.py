@@ -10,6 +10,7 @@ from hybrid.rl.policy import SubSceneTransformer
 from hybrid.rl.ppo import train_policy
 from hybrid.rl.rollout import RLPredictor
 from hybrid.rl.subscene import ground_truth_key_positions
+from hybrid.validation import ConfigError
 from tests.rl.scenes import NUM_FUTURE, make_scene, road_scene, speed_change_scenes
 
 ENV, REWARD = EnvConfig(), RewardConfig()
@@ -197,3 +198,17 @@ def test_checkpoint_evaluations_log_on_their_grid_and_leave_training_unchanged(t
     assert checkpoints == [(128, 2.5), (256, 3.5)] and seen == [False, False]
     without = _trained_parameters(tmp_path / "b", rl_cfg, PolicyConfig())
     torch.testing.assert_close(with_evaluations, without, atol=0, rtol=0)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"update": "sb3", "precision": "bf16"}, "rl.precision"),
+        ({"device": "gpu0"}, "rl.device"),
+        ({"update": "fast"}, "rl.update"),
+        ({"checkpoint_eval_every": -1}, "rl.checkpoint_eval_every"),
+    ],
+)
+def test_rl_config_rejects_what_the_update_cannot_run(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        RLConfig(**overrides)
