@@ -7,10 +7,9 @@ is `ppo_speedup_vs_eager_fp32`; the runs alternate (reference, default, referenc
 a shared machine hits both alike, and each figure is the median over the repeats. Each lever is also
 measured alone against the same reference (`ppo_levers`), and the reference runs once more with the
 fused flash attention kernel that the math kernel replaces on CPU (`policy.cpu_attention_kernel=auto`).
-Both envs run the same vehicle model,
-observation and reward code on synthetic scenes; the per-agent env drives one agent per env (the other
-agents of its group replay a constant-velocity motion, so there is no sub-scene reward mixing) and is
-wrapped in SB3's DummyVecEnv, as a plain implementation would be.
+Both envs run the same vehicle model, observation and reward code on synthetic scenes; the per-agent env
+drives one agent per env (the other agents of its group replay a constant-velocity motion, so there is
+no sub-scene reward mixing) and is wrapped in SB3's DummyVecEnv, as a plain implementation would be.
 Prints JSON: `python -m benchmarks.bench_rl [--quick]`.
 """
 

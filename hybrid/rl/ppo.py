@@ -5,7 +5,8 @@ flat tensors once per rollout, each minibatch is one index into them, the Gaussi
 entropy are computed in closed form (SB3's formulas, without a torch.distributions object per
 minibatch) and the loss statistics stay tensors until the update ends (no `.item()` per minibatch).
 The math is SB3's PPO.train (clipped surrogate, unclipped value loss, per-minibatch advantage
-normalisation, global grad-norm clipping); `rl.update=sb3` runs SB3's own loop. `rl.precision=bf16`
+normalisation, global grad-norm clipping, Adam with eps 1e-5, here PyTorch's fused Adam kernel);
+`rl.update=sb3` runs SB3's own loop. `rl.precision=bf16`
 autocasts the policy's forward pass of the update to bfloat16 (the losses stay fp32).
 """
 
@@ -298,6 +299,9 @@ def scene_dt(scenes: list[Scene]) -> float:
 
 
 def make_model(env: SubSceneVecEnv, policy_cfg: PolicyConfig, rl_cfg: RLConfig, seed: int) -> HybridPPO:
+    kwargs = policy_kwargs(policy_cfg)
+    if rl_cfg.update == "lean":  # one fused Adam kernel over all ~90 parameter tensors instead of a loop over them
+        kwargs["optimizer_kwargs"] = {"eps": 1e-5, "fused": True}  # SB3's PPO default eps, kept
     return HybridPPO(
         "MultiInputPolicy",
         env,
@@ -311,7 +315,7 @@ def make_model(env: SubSceneVecEnv, policy_cfg: PolicyConfig, rl_cfg: RLConfig, 
         ent_coef=rl_cfg.ent_coef,
         vf_coef=rl_cfg.vf_coef,
         max_grad_norm=rl_cfg.max_grad_norm,
-        policy_kwargs=policy_kwargs(policy_cfg),
+        policy_kwargs=kwargs,
         seed=seed,
         device=rl_cfg.device,
         verbose=0,
