@@ -196,11 +196,12 @@ def ppo_split(env: VecEnv, rl_cfg: RLConfig, seed: int, policy_cfg: PolicyConfig
 
     model.collect_rollouts = timed_call("collect", model.collect_rollouts)
     model.train = timed_call("update", model.train)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     model.learn(rl_cfg.total_timesteps)
-    total = time.perf_counter() - start
+    total, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     return {
         "agent_steps_per_s": model.num_timesteps / total,
+        "agent_steps_per_cpu_s": model.num_timesteps / cpu,  # steadier than wall time on a shared machine
         "env_share": timed.seconds / total,
         "inference_share": (seconds["collect"] - timed.seconds) / total,
         "update_share": seconds["update"] / total,
@@ -280,6 +281,9 @@ def run(quick: bool = False) -> dict:
     results["ppo_eager_fp32"], results["ppo_batched"] = paired.pop("eager_fp32"), paired.pop("batched")
     eager_rate = results["ppo_eager_fp32"]["agent_steps_per_s"]
     results["ppo_speedup_vs_eager_fp32"] = results["ppo_batched"]["agent_steps_per_s"] / eager_rate
+    results["ppo_speedup_vs_eager_fp32_cpu_time"] = (
+        results["ppo_batched"]["agent_steps_per_cpu_s"] / results["ppo_eager_fp32"]["agent_steps_per_cpu_s"]
+    )
     results["ppo_levers"] = {
         name: {
             "agent_steps_per_s": split["agent_steps_per_s"],
