@@ -22,7 +22,7 @@ from hybrid.data.scene import Scene
 from hybrid.data.sources import LoadedData, load_splits
 from hybrid.errors import UserError
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor, SplinePredictor
-from hybrid.eval.evaluate import evaluate_scenes
+from hybrid.eval.evaluate import evaluate, evaluate_scenes
 from hybrid.eval.figures import draw_dl_vs_hybrid
 from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
