@@ -6,3 +6,5 @@ num_encoder_layers: 2
 num_decoder_layers: 2
 # K/V: lanes (the paper's: the sub-scene's lane nodes) | lanes_agents (our variant: + the group's other agents)
 context: lanes
+# the layers run through hybrid/rl/policy.py's functional forward (same math, less Python); false: nn.Transformer*
+lean_forward: true
