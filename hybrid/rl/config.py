@@ -21,9 +21,19 @@ class PolicyConfig:
     # initial log std of the Gaussian action: std 0.37 of the bound; SB3's 0 (std 1) explores so wildly that
     # the smoothness and boundary penalties swamp the goal term early in a CPU-sized training
     log_std_init: float = -1.0
+    # direct: the action is the (steering, speed) increment itself (the paper's) | residual: a bounded correction
+    # added to a pure-pursuit controller's action on the same path (hybrid/rl/pursuit.py; README "Deviations")
+    action: str = "direct"
+    residual_scale: float = 0.3  # residual: the correction's bound, as a share of the env's action bounds
+    pursuit_lookahead: int = 5  # residual: steps ahead on the path the pure-pursuit steering aims at
+    pursuit_speed_steps: int = 2  # residual: steps over which the speed controller closes the along-track gap
 
     def __post_init__(self) -> None:
         check_choice("policy.name", self.name, ("transformer", "mlp"))
+        check_choice("policy.action", self.action, ("direct", "residual"))
+        check_range("policy.residual_scale", self.residual_scale, 0.0, 2.0)
+        check_range("policy.pursuit_lookahead", self.pursuit_lookahead, 1, 1000)
+        check_range("policy.pursuit_speed_steps", self.pursuit_speed_steps, 1, 1000)
         check_range("policy.dim", self.dim, 8, 1024)
         check_range("policy.num_heads", self.num_heads, 1, self.dim)
         if self.dim % self.num_heads:
@@ -50,6 +60,9 @@ class EnvConfig:
     points_per_lane: int = 8  # lane nodes kept per lane (evenly resampled from the scene's P points)
     max_lanes: int = 8  # lanes per group observation (nearest lanes first)
     position_scale: float = 30.0  # m, divides every position in the observation
+    # steps ahead (1 = the next step) at which the time-aware target path is shown in the motion state, in the
+    # agent's frame; [1] is the single next-step centre, more steps let the policy see where the path goes
+    lookahead_steps: list[int] = field(default_factory=lambda: [1])
 
     def __post_init__(self) -> None:
         check_range("env.wheelbase", self.wheelbase, 0.5, 10.0)
@@ -61,6 +74,12 @@ class EnvConfig:
         check_range("env.points_per_lane", self.points_per_lane, 2, 256)
         check_range("env.max_lanes", self.max_lanes, 1, 1024)
         check_range("env.position_scale", self.position_scale, 1.0, 1000.0)
+        if not self.lookahead_steps or any(
+            b <= a for a, b in zip(self.lookahead_steps[:-1], self.lookahead_steps[1:], strict=True)
+        ):
+            raise ConfigError(f"config key 'env.lookahead_steps' = {self.lookahead_steps} must be increasing")
+        for offset in self.lookahead_steps:
+            check_range("env.lookahead_steps[*]", offset, 1, 1000)
 
 
 @dataclass
@@ -73,8 +92,9 @@ class RewardConfig:
     # paper's, needs ~5 m to shape the first steps toward a key 10 m away)
     goal_sigma: float = 2.0
     key_step_bonus: float = 3.0
-    # interpolated (heat around the timed start → key path, README "Deviations") | key (the paper's as printed:
-    # heat around the current key at every step)
+    # interpolated (heat around the timed start → key path, linear in time, README "Deviations") | spline (the
+    # same, on a cubic spline in time from the start state through the keys) | key (the paper's as printed: heat
+    # around the current key at every step)
     goal_form: str = "interpolated"
     smooth_form: str = "penalty"  # penalty | literal (the paper's printed -N(a; 0, sigma))
     smooth_sigma_accel: float = 2.0  # m/s^2, scale of the longitudinal-acceleration term
@@ -87,7 +107,7 @@ class RewardConfig:
         check_range("reward.alpha", self.alpha, 0.0, 1.0)
         check_range("reward.goal_sigma", self.goal_sigma, 1e-3)
         check_range("reward.key_step_bonus", self.key_step_bonus, 1.0)
-        check_choice("reward.goal_form", self.goal_form, ("key", "interpolated"))
+        check_choice("reward.goal_form", self.goal_form, ("key", "interpolated", "spline"))
         check_choice("reward.smooth_form", self.smooth_form, ("penalty", "literal"))
         check_range("reward.smooth_sigma_accel", self.smooth_sigma_accel, 1e-4)
         check_range("reward.smooth_sigma_steer", self.smooth_sigma_steer, 1e-5)

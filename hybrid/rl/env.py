@@ -8,15 +8,20 @@ its key positions in order; the goal switches to the next one after each key ste
 
 Observation (gymnasium Dict, everything in the agent's frame and divided by fixed scales):
   motion      (v, a_long, δ, yaw rate, s_goal, d_goal, time left to the goal, cos θ, sin θ, x, y,
-              s_target, d_target), with θ, x, y relative to the sub-scene frame (its first agent at the
-              current step) and (s_target, d_target) the offset to the heat-map centre the next step is
-              scored against (the current key for `goal_form=key`; the point of the timed path for
-              `interpolated`, which the paper's M_i does not show: without it the reward depends on
-              where the agent started, which it cannot see);
+              s_target, d_target, ...), with θ, x, y relative to the sub-scene frame (its first agent at the
+              current step) and (s_target, d_target) the offset to the heat-map centre the step `o` ahead is
+              scored against, for each `o` of `env.lookahead_steps` (default [1]: the next step; the current
+              key for `goal_form=key`; the point of the timed path for `interpolated` and `spline`, which the
+              paper's M_i does not show: without it the reward depends on where the agent started, which it
+              cannot see);
   lanes       [lane, node] (x, y, traffic direction, left/right boundary offset, passable), + lanes_mask
               (one flag per lane: a lane's nodes are all real or all padding);
   agents      the other agents of the group (x, y, cos Δθ, sin Δθ, Δvx, Δvy), + agents_mask.
 Padded entries are zero and masked.
+
+Action: with `policy.action=direct` (the paper's) the policy's action is the vehicle's (steering, speed)
+increment; with `residual` it is a correction, bounded by `policy.residual_scale`, added to the pure-pursuit
+controller's action on the same time-aware path (`hybrid/rl/pursuit.py`), so a zero correction is the controller.
 """
 
 from __future__ import annotations
@@ -30,10 +35,11 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from hybrid.rl import reward as rewards
 from hybrid.rl import vehicle
-from hybrid.rl.config import EnvConfig, RewardConfig
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig
 from hybrid.rl.pool import EpisodePool
+from hybrid.rl.pursuit import pursuit_action
 
-MOTION_FEATURES = 13
+MOTION_FEATURES = 13  # with one look-ahead step (env.lookahead_steps = [1]); 2 more per further step
 LANE_FEATURES = 7
 AGENT_FEATURES = 6
 REWARD_TERMS = ("goal", "smooth", "collision")
@@ -49,13 +55,17 @@ def observation_space(cfg: EnvConfig) -> gym.spaces.Dict:
 
     return gym.spaces.Dict(
         {
-            "motion": box(MOTION_FEATURES),
+            "motion": box(motion_size(cfg)),
             "lanes": box(cfg.max_lanes, cfg.points_per_lane, LANE_FEATURES),
             "lanes_mask": mask(cfg.max_lanes),
             "agents": box(cfg.max_agents, AGENT_FEATURES),
             "agents_mask": mask(cfg.max_agents),
         }
     )
+
+
+def motion_size(cfg: EnvConfig) -> int:
+    return MOTION_FEATURES + 2 * (len(cfg.lookahead_steps) - 1)
 
 
 def action_space() -> gym.spaces.Box:
@@ -122,11 +132,15 @@ def motion_features(
     dt: float,
     cfg: EnvConfig,
 ) -> np.ndarray:
-    """[S, MOTION_FEATURES] the agent's own motion state, its current key goal and the heat-map centre
-    `target` of the next step (see the module docstring)."""
+    """[S, motion_size] the agent's own motion state, its current key goal and the heat-map centres `target`
+    ([S, 2] the next step's, or [S, n, 2] one per `env.lookahead_steps`; see the module docstring)."""
     cos, sin = np.cos(state.heading), np.sin(state.heading)
     goal_local = _to_frame(goal - state.position, cos, sin) / cfg.position_scale
-    target_local = _to_frame(target - state.position, cos, sin) / (cfg.max_speed * dt)  # one step at top speed
+    targets = target[:, None] if target.ndim == 2 else target
+    offsets = np.asarray(cfg.lookahead_steps[: targets.shape[1]], np.float32)
+    relative = _to_frame(targets - state.position[:, None], cos, sin)  # [S, n, 2]
+    scale = cfg.max_speed * dt * offsets[None, :, None]  # o steps at top speed
+    target_local = (relative / scale).reshape(len(targets), -1)
     ref_cos, ref_sin = np.cos(reference[:, 2]), np.sin(reference[:, 2])
     position = _to_frame(state.position - reference[:, :2], ref_cos, ref_sin) / cfg.position_scale
     heading = state.heading - reference[:, 2]
@@ -174,6 +188,7 @@ class SubSceneVecEnv(VecEnv):
         num_envs: int,
         seed: int,
         shuffle: bool = True,
+        policy_cfg: PolicyConfig | None = None,
     ) -> None:
         total = int(pool.num_agents.sum())
         if not shuffle and num_envs != total:
@@ -184,6 +199,7 @@ class SubSceneVecEnv(VecEnv):
         ):
             raise ValueError("the pool was built with another env config (max_agents, max_lanes or points_per_lane)")
         self.pool, self.env_cfg, self.reward_cfg, self.dt, self.shuffle = pool, env_cfg, reward_cfg, dt, shuffle
+        self.action_cfg = policy_cfg if policy_cfg is not None else PolicyConfig()
         self.key_steps = np.asarray(key_steps, np.int64)
         self.horizon = int(self.key_steps.max())
         if pool.lane_passable.shape[-1] != self.horizon + 1:
@@ -231,6 +247,11 @@ class SubSceneVecEnv(VecEnv):
         self.boundary_valid = pool.boundary_valid[record]
         if self.reward_cfg.goal_form == "interpolated":
             self.goal_centre = rewards.goal_path(pool.start_position[record, member], self.keys, self.key_steps)
+        elif self.reward_cfg.goal_form == "spline":
+            start_velocity = pool.start_velocity[record, member] * self.dt  # m per step: the spline runs in steps
+            self.goal_centre = rewards.goal_spline(
+                pool.start_position[record, member], start_velocity, self.keys, self.key_steps
+            )
         else:
             self.goal_centre = self.keys[:, self.goal_of_step]  # [S, H, 2] the current key at each step
         self.state = vehicle.initial_state(
@@ -251,7 +272,8 @@ class SubSceneVecEnv(VecEnv):
         state, cfg = self.state, self.env_cfg
         goal_index = self.goal_of_step[min(self.t, self.horizon - 1)]
         goal = self.keys[:, goal_index]
-        target = self.goal_centre[:, min(self.t, self.horizon - 1)]  # what the next step is scored against
+        ahead = np.minimum(self.t + np.asarray(cfg.lookahead_steps), self.horizon) - 1
+        target = self.goal_centre[:, ahead]  # [S, n, 2] what the steps ahead are scored against
         time_left = (self.key_steps[goal_index] - self.t) * self.dt
         horizon_time = self.horizon * self.dt
         lanes = lane_features(
@@ -305,8 +327,19 @@ class SubSceneVecEnv(VecEnv):
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions, np.float32).reshape(self.num_envs, 2)
 
+    def vehicle_action(self, actions: np.ndarray) -> np.ndarray:
+        """[S, 2] what the vehicle model executes for the policy's `actions` at the current step."""
+        actions = np.clip(actions, -1.0, 1.0)
+        cfg = self.action_cfg
+        if cfg.action == "direct":
+            return actions
+        base = pursuit_action(
+            self.state, self.goal_centre, self.t, cfg.pursuit_lookahead, cfg.pursuit_speed_steps, self.env_cfg, self.dt
+        )
+        return np.clip(base + cfg.residual_scale * actions, -1.0, 1.0)
+
     def step_wait(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        self.state = vehicle.step(self.state, self._actions, self.env_cfg, self.dt)
+        self.state = vehicle.step(self.state, self.vehicle_action(self._actions), self.env_cfg, self.dt)
         self.t += 1
         terms = self._reward_terms()
         own = rewards.total_reward(terms[:, 0], terms[:, 1], terms[:, 2], self.reward_cfg)

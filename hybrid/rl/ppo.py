@@ -179,7 +179,8 @@ def train_policy(
     else:
         pool_keys = select_scenes(key_positions, chosen)
     pool = build_pool(pool_scenes, pool_keys, env_cfg, rl_cfg)
-    env = SubSceneVecEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, scene_dt(pool_scenes), rl_cfg.num_envs, seed)
+    dt = scene_dt(pool_scenes)
+    env = SubSceneVecEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, dt, rl_cfg.num_envs, seed, policy_cfg=policy_cfg)
     out_dir = Path(out_dir)
     checkpoint = out_dir / CHECKPOINT_FILE
     resumed = checkpoint.exists()

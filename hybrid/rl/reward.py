@@ -6,12 +6,15 @@ rewards large actions; `smooth_form=penalty` (the default) uses −(1 − exp(�
 grows with |a| and stays in [−1, 0]. `smooth_form=literal` keeps the printed form.
 R_goal as printed centres the heat map on the current key position at every step, which pays an agent
 for arriving early and waiting; `goal_form=interpolated` (a deviation, opt-in) centres it on the point
-of the start → key path where the agent should be at that step.
+of the start → key path where the agent should be at that step; `goal_form=spline` puts that path on a cubic
+spline in time (the start velocity at the start, through every key), which, unlike the linear path, has no
+corner at a key and no jump in speed.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from hybrid.rl.config import RewardConfig
 
@@ -26,6 +29,21 @@ def goal_path(start: np.ndarray, keys: np.ndarray, key_steps: np.ndarray) -> np.
     fraction = (step - waypoint_steps[after - 1]) / (waypoint_steps[after] - waypoint_steps[after - 1])
     fraction = fraction[None, :, None]
     return ((1 - fraction) * waypoints[:, after - 1] + fraction * waypoints[:, after]).astype(np.float32)
+
+
+def goal_spline(start: np.ndarray, start_velocity: np.ndarray, keys: np.ndarray, key_steps: np.ndarray) -> np.ndarray:
+    """[S, H, 2] the time-aware path of `goal_form=spline`: a cubic spline in time (in steps) from the start
+    position, leaving it at `start_velocity` (per step: m/s × dt is the caller's), through every key position,
+    with zero acceleration at the last key; it passes exactly through each key at its step."""
+    count, num_keys = keys.shape[:2]
+    if count == 0:
+        return np.zeros((0, int(key_steps.max()), 2), np.float32)
+    knots = np.concatenate([[0], key_steps]).astype(np.float64)
+    values = np.concatenate([start[:, None], keys], axis=1).transpose(1, 0, 2).reshape(num_keys + 1, -1)
+    slope = start_velocity.reshape(-1).astype(np.float64)
+    spline = CubicSpline(knots, values, axis=0, bc_type=((1, slope), (2, np.zeros_like(slope))))
+    path = spline(np.arange(1, int(key_steps.max()) + 1, dtype=np.float64))  # [H, S * 2]
+    return path.reshape(-1, count, 2).transpose(1, 0, 2).astype(np.float32)
 
 
 def goal_reward(

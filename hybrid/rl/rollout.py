@@ -63,7 +63,7 @@ class RLPredictor:
         rl_cfg: RLConfig,
         seed: int = 0,
     ) -> None:
-        self.env_cfg, self.reward_cfg, self.rl_cfg = env_cfg, reward_cfg, rl_cfg
+        self.env_cfg, self.reward_cfg, self.rl_cfg, self.policy_cfg = env_cfg, reward_cfg, rl_cfg, policy_cfg
         torch.set_num_threads(rl_cfg.num_threads)
         kind = f"rl_{policy_cfg.name}{'_kin' if env_cfg.kinematics else ''}"
         if model_path is None:
@@ -124,7 +124,15 @@ class RLPredictor:
             pool = build_pool(scenes, key_positions, self.env_cfg, self.rl_cfg, modes=[mode])
             num_slots = int(pool.num_agents.sum())
             env = SubSceneVecEnv(
-                pool, self.env_cfg, self.reward_cfg, self.rl_cfg.key_steps, dt, num_slots, seed=0, shuffle=False
+                pool,
+                self.env_cfg,
+                self.reward_cfg,
+                self.rl_cfg.key_steps,
+                dt,
+                num_slots,
+                seed=0,
+                shuffle=False,
+                policy_cfg=self.policy_cfg,
             )
             observation = env.reset()
             rows = pool.rows[env.slot_pool, env.slot_member]

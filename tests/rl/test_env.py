@@ -2,9 +2,10 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecCheckNan
 
-from hybrid.rl.config import EnvConfig, RewardConfig, RLConfig
-from hybrid.rl.env import SubSceneVecEnv
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.env import SubSceneVecEnv, motion_size
 from hybrid.rl.pool import build_pool
+from hybrid.rl.pursuit import pursuit_action
 from hybrid.rl.subscene import ground_truth_key_positions
 from tests.rl.scenes import DT, make_scene, road_lanes, road_scene
 
@@ -139,3 +140,78 @@ def test_both_vehicle_models_track_the_true_future_with_zero_action(kinematics):
     for _ in range(10):
         env.step(np.zeros((1, 2), np.float32))
     np.testing.assert_allclose(env.last_positions[0], [20.0, 0.0], atol=1e-3)
+
+
+def _residual_env(scenes, reward_cfg=REWARD, env_cfg=ENV, **policy):
+    keys = ground_truth_key_positions(scenes, RL.key_steps)
+    pool = build_pool(scenes, keys, env_cfg, RL)
+    count = int(pool.num_agents.sum())
+    cfg = PolicyConfig(action="residual", **policy)
+    return SubSceneVecEnv(pool, env_cfg, reward_cfg, RL.key_steps, DT, count, 0, shuffle=False, policy_cfg=cfg)
+
+
+def _turning_scene():
+    """Two agents whose true futures bend (a constant yaw rate), so the controller has work to do."""
+    scene = make_scene(np.array([[10.0, 0.0], [10.0, -3.5]]), np.array([[8.0, 0.0], [6.0, 0.0]]), road_lanes())
+    current, agents = scene.current_step, scene.agents
+    for a in range(2):
+        heading, position = 0.0, agents.position[a, current].astype(np.float64)
+        for step in range(current + 1, agents.position.shape[1]):
+            heading += 0.03
+            position = position + DT * np.linalg.norm(agents.velocity[a, 0]) * np.array(
+                [np.cos(heading), np.sin(heading)]
+            )
+            agents.position[a, step], agents.heading[a, step] = position, heading
+    return scene
+
+
+@pytest.mark.parametrize("kinematics", [True, False])
+def test_residual_action_with_zero_correction_is_the_pursuit_controller(kinematics):
+    env_cfg = EnvConfig(kinematics=kinematics)
+    residual = _residual_env([_turning_scene()], env_cfg=env_cfg)
+    direct = _env([_turning_scene()], env_cfg=env_cfg)
+    residual.reset(), direct.reset()
+    for _ in range(max(RL.key_steps)):
+        cfg = residual.action_cfg
+        base = pursuit_action(
+            direct.state, direct.goal_centre, direct.t, cfg.pursuit_lookahead, cfg.pursuit_speed_steps, env_cfg, DT
+        )
+        assert np.abs(base).max() <= 1.0
+        residual.step(np.zeros((residual.num_envs, 2), np.float32))
+        direct.step(base)
+        np.testing.assert_allclose(residual.last_positions, direct.last_positions, atol=1e-5)
+
+
+def test_residual_correction_is_bounded_by_its_scale():
+    env = _residual_env([_turning_scene()], residual_scale=0.25)
+    env.reset()
+    cfg = env.action_cfg
+    base = pursuit_action(env.state, env.goal_centre, env.t, cfg.pursuit_lookahead, cfg.pursuit_speed_steps, ENV, DT)
+    executed = env.vehicle_action(np.full((env.num_envs, 2), 5.0, np.float32))  # clipped to 1 first
+    np.testing.assert_allclose(executed, np.clip(base + 0.25, -1.0, 1.0), atol=1e-6)
+
+
+@pytest.mark.parametrize("goal_form", ["interpolated", "spline"])
+def test_pursuit_controller_alone_follows_a_bending_future_closely(goal_form):
+    env = _residual_env([_turning_scene()], reward_cfg=RewardConfig(goal_form=goal_form))
+    env.reset()
+    errors = []
+    for step in range(max(RL.key_steps)):
+        env.step(np.zeros((env.num_envs, 2), np.float32))
+        errors.append(np.linalg.norm(env.last_positions - env.goal_centre[:, step], axis=-1))
+    assert np.max(errors) < 0.5
+    assert env.state.speed.min() > 5.0  # it drives, rather than parking on the path's start
+
+
+def test_lookahead_steps_show_the_path_further_ahead_in_the_agents_frame():
+    scene = make_scene(np.array([[10.0, 0.0]]), np.array([[10.0, 0.0]]), road_lanes())
+    env_cfg = EnvConfig(lookahead_steps=[1, 5, 40])
+    env = _env([scene], env_cfg=env_cfg)
+    observation = env.reset()
+    assert observation["motion"].shape == (1, motion_size(env_cfg)) == (1, 17)
+    assert env.observation_space.contains({key: value[0] for key, value in observation.items()})
+    scale = ENV.max_speed * DT
+    # 10 m/s along +x: 1 m and 5 m ahead; 40 steps is past the horizon, so the path's last point (30 m)
+    np.testing.assert_allclose(
+        observation["motion"][0, 11:17], [1 / scale, 0, 5 / (5 * scale), 0, 30 / (40 * scale), 0], atol=1e-5
+    )

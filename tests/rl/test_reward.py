@@ -77,3 +77,21 @@ def test_collision_total_and_team_reward():
     own = np.array([1.0, 0.0, 5.0])
     team = reward.team_reward(own, np.array([0, 0, 1]), 2, cfg)
     np.testing.assert_allclose(team, [0.6 + 0.4 * 0.5, 0.4 * 0.5, 5.0])
+
+
+def test_goal_spline_leaves_the_start_at_its_velocity_and_passes_every_key():
+    start = np.array([[0.0, 0.0], [5.0, 1.0]])
+    velocity = np.array([[1.0, 0.0], [0.0, 0.5]])  # m per step
+    keys = np.array([[[10.0, 0.0], [20.0, 5.0]], [[5.0, 6.0], [8.0, 10.0]]])
+    steps = np.array([10, 20])
+    path = reward.goal_spline(start, velocity, keys, steps)
+    assert path.shape == (2, 20, 2)
+    np.testing.assert_allclose(path[:, [9, 19]], keys, atol=1e-5)
+    np.testing.assert_allclose(path[:, 0] - start, velocity, atol=0.05)  # first step ≈ the start velocity
+    # on a straight, constant-speed future the spline is that future, as the linear path is
+    straight = reward.goal_spline(
+        np.zeros((1, 2)), np.array([[1.0, 0.0]]), np.array([[[10.0, 0.0], [20.0, 0.0]]]), steps
+    )
+    np.testing.assert_allclose(
+        straight, reward.goal_path(np.zeros((1, 2)), np.array([[[10.0, 0.0], [20.0, 0.0]]]), steps), atol=1e-5
+    )
