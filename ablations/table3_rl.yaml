@@ -1,5 +1,6 @@
 # Table 3 of the paper: vanilla vs Transformer PPO, with and without the kinematic model (val sub-scenes from
-# ground-truth key positions). `spline` is our non-learned reference through the same key positions.
+# ground-truth key positions). `spline` and `tracker` are our non-learned references through the same key positions:
+# a cubic spline, and pure pursuit + speed control on the env's own bicycle model and bounds.
 name: rl_table
 title: "Table 3: the RL stage (sub-scenes from ground-truth key positions)"
 experiment: rl_table
@@ -18,6 +19,8 @@ rows:
     label: Transformer-PPO
     paper: {minADE: 0.29, minFDE: 0.53}
   - key: transformer_kin
-    label: Transformer-PPO + kinematics (paper's)
+    label: Transformer-PPO + kinematics (paper's; K/V = lanes)
     paper: {minADE: 0.19, minFDE: 0.43}
+  - {key: transformer_kin_agents, label: "Transformer-PPO + kinematics, K/V = lanes + agents (our variant)"}
   - {key: spline, label: Cubic spline through the key positions (reference)}
+  - {key: tracker, label: Kinematic tracker along the key positions (reference)}

@@ -28,7 +28,7 @@ from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
 from hybrid.files import file_lock
 from hybrid.hashing import code_hash, config_hash
-from hybrid.rl.rollout import RLPredictor
+from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state
 from hybrid.validation import ConfigError
@@ -37,7 +37,8 @@ log = logging.getLogger(__name__)
 
 Results = dict[str, dict[str, float]]
 # rows that read nothing of the job's model, policy or reward: one run per sweep and seed serves every job
-REFERENCE_ROWS = ("cv", "lane_follow", "spline")
+# (the tracker reads the env, but always the kinematic one: see StageRunner._tracker_env)
+REFERENCE_ROWS = ("cv", "lane_follow", "spline", "tracker")
 
 
 class NonFiniteResult(UserError):
@@ -59,7 +60,10 @@ def dl_output_dir(cfg: Config) -> Path:
 
 
 def rl_output_dir(cfg: Config) -> Path:
-    key = config_hash(cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.seed, code_hash(*RL_STAGE_MODULES))
+    tracker = cfg.tracker if cfg.policy.action == "residual" else None  # the residual action trains on the tracker
+    key = config_hash(
+        cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, tracker, cfg.seed, code_hash(*RL_STAGE_MODULES)
+    )
     return Path(cfg.work_dir) / "rl" / key[:KEY_LENGTH]
 
 
@@ -125,6 +129,10 @@ class StageRunner:
             return config_hash(*common, cfg.model.num_modes)[:KEY_LENGTH]
         if kind == "spline":
             return config_hash(*common, cfg.rl.key_steps)[:KEY_LENGTH]
+        if kind == "tracker":  # the env's bicycle model and bounds, the sub-scene settings, the tracker's own
+            rl = cfg.rl
+            subscenes = (rl.key_steps, rl.interaction_radius, rl.lane_radius, rl.lane_heading_tolerance)
+            return config_hash(*common, self._tracker_env(), cfg.tracker, subscenes)[:KEY_LENGTH]
         return None
 
     def _row_name(self, kind: str) -> str:
@@ -157,12 +165,37 @@ class StageRunner:
             keys = self._key_positions(self._dl_predictor(run), run)
             self._evaluate(run, "dl_spline", SplinePredictor(keys).predict(self.val))
 
+    def _row_dl_tracker(self) -> None:
+        with self._row_run("dl_tracker") as run:
+            keys = self._key_positions(self._dl_predictor(run), run)
+            rollout = self._tracker().rollout(self.val, keys, "tracker rollouts")
+            extra = {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
+            self._evaluate(run, "dl_tracker", rollout.prediction(), extra)
+
+    def _row_tracker(self) -> None:
+        with self._row_run("tracker") as run:
+            keys = self._ground_truth_keys()
+            rollout = self._tracker().rollout(self.val, keys, "tracker rollouts")
+            extra = {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
+            self._evaluate(run, "tracker", rollout.prediction(), extra)
+
+    def _tracker_env(self):
+        """The tracker drives the bicycle model whatever the job's env: in a Table 3 sweep the point-mass
+        jobs share the kinematic jobs' one tracker run."""
+        return dataclasses.replace(self.cfg.env, kinematics=True)
+
+    def _tracker(self) -> TrackerPredictor:
+        cfg = self.cfg
+        return TrackerPredictor(cfg.tracker, self._tracker_env(), cfg.reward, cfg.rl)
+
     def _row_rl(self) -> None:
         row = self._rl_row_name()
         with self._row_run(row) as run:
             keys = self._ground_truth_keys()
             cfg = self.cfg
-            untrained = RLPredictor.untrained(cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed)
+            untrained = RLPredictor.untrained(
+                cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed, tracker_cfg=cfg.tracker
+            )
             initial = evaluate(
                 untrained.rollout(self.val, keys, "RL rollouts, untrained").prediction(), self.val, cfg.eval
             )
@@ -255,7 +288,7 @@ class StageRunner:
         with file_lock(model.parent.with_name(f"{model.parent.name}.lock")):
             self._ensure_rl_policy(model, run)
         run.log_artifact(model, "rl")
-        return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
+        return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl, tracker_cfg=cfg.tracker)
 
     def _ensure_rl_policy(self, model: Path, run: Run) -> None:
         from hybrid.rl.ppo import train_policy
@@ -276,6 +309,7 @@ class StageRunner:
                 seed=cfg.seed,
                 out_dir=model.parent,
                 log_metrics=run.log_metrics,
+                tracker_cfg=cfg.tracker,
             )
             if trained != model:
                 trained.replace(model)

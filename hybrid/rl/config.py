@@ -16,24 +16,24 @@ class PolicyConfig:
     num_decoder_layers: int = 2
     feedforward_dim: int = 128  # width of the Transformer's pointwise feed-forward blocks
     lane_tokens: str = "lane"  # lane: nodes max-pooled per lane into one token | node: one token per node
+    # what the policy attends to (Transformer: K/V; MLP: its input groups): lanes (the paper's K/V: the lane
+    # nodes of the sub-scene) | lanes_agents (our variant: the lanes and the other agents of the group)
+    context: str = "lanes"
     cpu_attention_kernel: str = "math"  # math | auto (PyTorch's own dispatch, the fused flash kernel); GPUs: auto
     net_arch: list[int] = field(default_factory=lambda: [64, 64])  # actor and critic MLP heads (SB3 net_arch)
     # initial log std of the Gaussian action: std 0.37 of the bound; SB3's 0 (std 1) explores so wildly that
     # the smoothness and boundary penalties swamp the goal term early in a CPU-sized training
     log_std_init: float = -1.0
     # direct: the action is the (steering, speed) increment itself (the paper's) | residual: a bounded correction
-    # added to a pure-pursuit controller's action on the same path (hybrid/rl/pursuit.py; README "Deviations")
+    # added to the tracker's action (hybrid/rl/tracker.py, `tracker.*`) on the path the goal reward scores
+    # (README "Deviations"); needs env.kinematics=true
     action: str = "direct"
     residual_scale: float = 0.3  # residual: the correction's bound, as a share of the env's action bounds
-    pursuit_lookahead: int = 5  # residual: steps ahead on the path the pure-pursuit steering aims at
-    pursuit_speed_steps: int = 2  # residual: steps over which the speed controller closes the along-track gap
 
     def __post_init__(self) -> None:
         check_choice("policy.name", self.name, ("transformer", "mlp"))
         check_choice("policy.action", self.action, ("direct", "residual"))
         check_range("policy.residual_scale", self.residual_scale, 0.0, 2.0)
-        check_range("policy.pursuit_lookahead", self.pursuit_lookahead, 1, 1000)
-        check_range("policy.pursuit_speed_steps", self.pursuit_speed_steps, 1, 1000)
         check_range("policy.dim", self.dim, 8, 1024)
         check_range("policy.num_heads", self.num_heads, 1, self.dim)
         if self.dim % self.num_heads:
@@ -42,6 +42,7 @@ class PolicyConfig:
         check_range("policy.num_decoder_layers", self.num_decoder_layers, 1, 16)
         check_range("policy.feedforward_dim", self.feedforward_dim, 8, 8192)
         check_choice("policy.lane_tokens", self.lane_tokens, ("lane", "node"))
+        check_choice("policy.context", self.context, ("lanes", "lanes_agents"))
         check_choice("policy.cpu_attention_kernel", self.cpu_attention_kernel, ("math", "auto"))
         check_range("policy.log_std_init", self.log_std_init, -5.0, 2.0)
         for width in self.net_arch:
@@ -52,10 +53,13 @@ class PolicyConfig:
 class EnvConfig:
     kinematics: bool = True  # bicycle model; false: holonomic point mass (Table 3)
     wheelbase: float = 2.8
-    max_steer: float = 0.6  # rad
+    # rad: tan(0.69) / 2.8 m = 0.295 1/m, inside eval.max_curvature (0.3)
+    max_steer: float = 0.69
     max_steer_increment: float = 0.1  # rad per step
     max_speed: float = 30.0  # m/s
-    max_speed_increment: float = 0.6  # m/s per step
+    # m/s per step: 9 m/s^2 at 10 Hz, the synthetic drivers' hardest braking, inside eval.max_acceleration (9.8);
+    # 0.6 (6 m/s^2) could not follow 20% of the focal futures
+    max_speed_increment: float = 0.9
     max_agents: int = 8  # agents per simulated group (sub-scenes are merged up to this size)
     points_per_lane: int = 8  # lane nodes kept per lane (evenly resampled from the scene's P points)
     max_lanes: int = 8  # lanes per group observation (nearest lanes first)
@@ -80,6 +84,27 @@ class EnvConfig:
             raise ConfigError(f"config key 'env.lookahead_steps' = {self.lookahead_steps} must be increasing")
         for offset in self.lookahead_steps:
             check_range("env.lookahead_steps[*]", offset, 1, 1000)
+
+
+@dataclass
+class TrackerConfig:
+    """The non-learned reference `tracker` (hybrid/rl/tracker.py): pure pursuit + proportional speed control."""
+
+    lookahead_steps: int = 6  # the pure-pursuit point is the key path's position this many steps ahead
+    min_lookahead: float = 2.0  # m, the lookahead distance never shrinks below this (slow agents)
+    speed_gain: float = 4.0  # 1/s, extra speed per metre of along-track lag behind the key path
+    # m/s^2, the steering never asks more of the tyres than this (v² tan δ / L)
+    max_lateral_acceleration: float = 4.0
+    # m/s^2, longitudinal and lateral together (a friction circle), inside eval.max_acceleration (9.8): with the
+    # env's curvature bound inside eval.max_curvature, tracked trajectories are feasible by construction
+    max_acceleration: float = 9.0
+
+    def __post_init__(self) -> None:
+        check_range("tracker.lookahead_steps", self.lookahead_steps, 1, 1000)
+        check_range("tracker.min_lookahead", self.min_lookahead, 0.1, 100.0)
+        check_range("tracker.speed_gain", self.speed_gain, 0.0, 100.0)
+        check_range("tracker.max_acceleration", self.max_acceleration, 0.1, 100.0)
+        check_range("tracker.max_lateral_acceleration", self.max_lateral_acceleration, 0.1, self.max_acceleration)
 
 
 @dataclass

@@ -20,8 +20,9 @@ Observation (gymnasium Dict, everything in the agent's frame and divided by fixe
 Padded entries are zero and masked.
 
 Action: with `policy.action=direct` (the paper's) the policy's action is the vehicle's (steering, speed)
-increment; with `residual` it is a correction, bounded by `policy.residual_scale`, added to the pure-pursuit
-controller's action on the same time-aware path (`hybrid/rl/pursuit.py`), so a zero correction is the controller.
+increment; with `residual` it is a correction, bounded by `policy.residual_scale`, added to the tracker's action
+(`hybrid/rl/tracker.py`) along the path the goal reward scores (`tracked_path`: the time-aware centre, or the
+linear key path for `goal_form=key`), so a zero correction is the tracker.
 """
 
 from __future__ import annotations
@@ -35,9 +36,9 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from hybrid.rl import reward as rewards
 from hybrid.rl import vehicle
-from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, TrackerConfig
 from hybrid.rl.pool import EpisodePool
-from hybrid.rl.pursuit import pursuit_action
+from hybrid.rl.tracker import KeyTracker
 
 MOTION_FEATURES = 13  # with one look-ahead step (env.lookahead_steps = [1]); 2 more per further step
 LANE_FEATURES = 7
@@ -172,7 +173,9 @@ class SubSceneVecEnv(VecEnv):
 
     `shuffle=True` (training) draws a random packing at every reset; `shuffle=False` (rollouts) lays
     the pool out in order and needs `num_envs` = the pool's agent count, so every agent is simulated
-    exactly once per episode. After each step `last_positions` [S, 2], `last_velocities` [S, 2] and
+    exactly once per episode. `state` (the vehicles after `t` steps) and `key_path` [S, H, 2] (where each
+    agent should be after each step: linear in time from its start through its keys) are what
+    `hybrid.rl.tracker.KeyTracker.act` reads. After each step `last_positions` [S, 2], `last_velocities` [S, 2] and
     `last_terms` [S, 3] (goal, smooth, collision, before weighting) hold what happened, before any auto-reset.
     """
 
@@ -189,6 +192,7 @@ class SubSceneVecEnv(VecEnv):
         seed: int,
         shuffle: bool = True,
         policy_cfg: PolicyConfig | None = None,
+        tracker_cfg: TrackerConfig | None = None,
     ) -> None:
         total = int(pool.num_agents.sum())
         if not shuffle and num_envs != total:
@@ -200,6 +204,11 @@ class SubSceneVecEnv(VecEnv):
             raise ValueError("the pool was built with another env config (max_agents, max_lanes or points_per_lane)")
         self.pool, self.env_cfg, self.reward_cfg, self.dt, self.shuffle = pool, env_cfg, reward_cfg, dt, shuffle
         self.action_cfg = policy_cfg if policy_cfg is not None else PolicyConfig()
+        self.tracker = None
+        if self.action_cfg.action == "residual":
+            if not env_cfg.kinematics:
+                raise ValueError("policy.action=residual corrects the bicycle tracker: it needs env.kinematics=true")
+            self.tracker = KeyTracker(env_cfg, tracker_cfg if tracker_cfg is not None else TrackerConfig(), dt)
         self.key_steps = np.asarray(key_steps, np.int64)
         self.horizon = int(self.key_steps.max())
         if pool.lane_passable.shape[-1] != self.horizon + 1:
@@ -245,8 +254,10 @@ class SubSceneVecEnv(VecEnv):
         self.boundary_start = pool.boundary_start[record]
         self.boundary_end = pool.boundary_end[record]
         self.boundary_valid = pool.boundary_valid[record]
+        # the time-aware key path: where each agent should be after each step (the tracker follows it)
+        self.key_path = rewards.goal_path(pool.start_position[record, member], self.keys, self.key_steps)
         if self.reward_cfg.goal_form == "interpolated":
-            self.goal_centre = rewards.goal_path(pool.start_position[record, member], self.keys, self.key_steps)
+            self.goal_centre = self.key_path
         elif self.reward_cfg.goal_form == "spline":
             start_velocity = pool.start_velocity[record, member] * self.dt  # m per step: the spline runs in steps
             self.goal_centre = rewards.goal_spline(
@@ -254,6 +265,8 @@ class SubSceneVecEnv(VecEnv):
             )
         else:
             self.goal_centre = self.keys[:, self.goal_of_step]  # [S, H, 2] the current key at each step
+        # the residual action's tracker follows the path the reward scores (the key path for the printed form)
+        self.tracked_path = self.key_path if self.reward_cfg.goal_form == "key" else self.goal_centre
         self.state = vehicle.initial_state(
             pool.start_position[record, member],
             pool.start_heading[record, member],
@@ -330,13 +343,10 @@ class SubSceneVecEnv(VecEnv):
     def vehicle_action(self, actions: np.ndarray) -> np.ndarray:
         """[S, 2] what the vehicle model executes for the policy's `actions` at the current step."""
         actions = np.clip(actions, -1.0, 1.0)
-        cfg = self.action_cfg
-        if cfg.action == "direct":
+        if self.tracker is None:
             return actions
-        base = pursuit_action(
-            self.state, self.goal_centre, self.t, cfg.pursuit_lookahead, cfg.pursuit_speed_steps, self.env_cfg, self.dt
-        )
-        return np.clip(base + cfg.residual_scale * actions, -1.0, 1.0)
+        base = self.tracker.act(self.state, self.tracked_path, self.t)
+        return np.clip(base + self.action_cfg.residual_scale * actions, -1.0, 1.0)
 
     def step_wait(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, list[dict[str, Any]]]:
         self.state = vehicle.step(self.state, self.vehicle_action(self._actions), self.env_cfg, self.dt)

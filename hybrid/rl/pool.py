@@ -2,7 +2,8 @@
 
 Each group (see `subscene.partition`) becomes fixed-size arrays: the members' start states and key
 positions, the lane nodes of its sub-scene lanes (nearest lanes first, `env.points_per_lane` nodes
-each, at most `env.max_lanes` lanes), the traffic-light state of each lane over the episode, and the
+each, at most `env.max_lanes` lanes), the traffic-light state of each lane as of the last observed step
+(held over the episode: the future schedule is not observed), and the
 road-boundary segments used for the collision term. The road boundary is a lane's left (right)
 boundary where it has no left (right) neighbour, intersection lanes excluded (their boundaries
 cross other lanes and are not kerbs); map-free groups have none.
@@ -15,6 +16,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from hybrid.data.scene import NO_LANE, Scene, TrafficLight
+from hybrid.data.state import start_states
 from hybrid.eval.prediction import KeyPositions
 from hybrid.rl.config import EnvConfig, RLConfig
 from hybrid.rl.subscene import divide, partition
@@ -38,7 +40,7 @@ class EpisodePool:
     node_position: np.ndarray  # [G, Lm, P, 2]
     node_direction: np.ndarray  # [G, Lm, P, 2] unit traffic direction
     node_offset: np.ndarray  # [G, Lm, P, 2] distance to the left and right lane boundary
-    lane_passable: np.ndarray  # [G, Lm, H + 1] from the traffic light at each episode step
+    lane_passable: np.ndarray  # [G, Lm, H + 1] from the traffic light at the last observed step (held)
     lane_valid: np.ndarray  # [G, Lm] bool
     boundary_start: np.ndarray  # [G, B, 2]
     boundary_end: np.ndarray  # [G, B, 2]
@@ -118,8 +120,8 @@ def _group_record(
     max_lanes = cfg.max_lanes
     count = len(agents)
     current = scene.current_step
-    position = scene.agents.position[agents, current]
-    heading = scene.agents.heading[agents, current]
+    start = start_states(scene, agents)  # the estimate the metric's handover check starts from too
+    position, heading = start.position.astype(np.float32), start.heading.astype(np.float32)
 
     def pad_agents(values: np.ndarray, fill: float = 0.0) -> np.ndarray:
         out = np.full((max_agents, *values.shape[1:]), fill, values.dtype)
@@ -130,7 +132,7 @@ def _group_record(
         "num_agents": np.int64(count),
         "start_position": pad_agents(position),
         "start_heading": pad_agents(heading),
-        "start_velocity": pad_agents(scene.agents.velocity[agents, current]),
+        "start_velocity": pad_agents(start.velocity.astype(np.float32)),
         "start_yaw_rate": pad_agents(_yaw_rate(scene, agents)),
         "key_positions": pad_agents(keys.astype(np.float32)),
         "reference": np.array([position[0, 0], position[0, 1], heading[0]], np.float32),
@@ -150,7 +152,9 @@ def _group_record(
     tangent = np.concatenate([tangent, tangent[:, -1:]], axis=1)
     tangent /= np.maximum(np.linalg.norm(tangent, axis=-1, keepdims=True), 1e-6)
     offset = np.stack([np.linalg.norm(left - center, axis=-1), np.linalg.norm(right - center, axis=-1)], axis=-1)
-    lights = scene.lanes.traffic_light[lanes][:, current : current + horizon + 1]  # [m, H + 1]
+    # the light as of the last observed step, held over the episode: the DL stage sees no more (features.py), and
+    # the future schedule would leak what the drivers of the ground truth reacted to
+    lights = np.repeat(scene.lanes.traffic_light[lanes][:, current : current + 1], horizon + 1, axis=1)  # [m, H + 1]
 
     def pad_lanes(values: np.ndarray) -> np.ndarray:
         out = np.zeros((max_lanes, *values.shape[1:]), np.float32)

@@ -14,7 +14,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions
-from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv
 from hybrid.rl.policy import policy_kwargs
 from hybrid.rl.pool import build_pool
@@ -161,13 +161,14 @@ def train_policy(
     log_metrics: MetricsLogger | None = None,
     progress: bool = True,
     checkpoint_every: int = 5,
+    tracker_cfg: TrackerConfig | None = None,
 ) -> Path:
     """Train PPO on sub-scenes of `rl.train_fraction` of `scenes`; returns the saved model zip.
 
     `key_positions=None` builds the episodes from the ground-truth key positions (the paper's setting).
     Every `checkpoint_every` rollouts the model is saved to `out_dir/checkpoint.zip`; a call that
     finds one resumes from it (the environment's random stream restarts, so a resumed run is not
-    bit-identical to an uninterrupted one).
+    bit-identical to an uninterrupted one). `tracker_cfg` is the tracker of `policy.action=residual`.
     """
     if checkpoint_every < 1:
         raise ValueError(f"checkpoint_every = {checkpoint_every} must be at least 1 rollout")
@@ -180,7 +181,17 @@ def train_policy(
         pool_keys = select_scenes(key_positions, chosen)
     pool = build_pool(pool_scenes, pool_keys, env_cfg, rl_cfg)
     dt = scene_dt(pool_scenes)
-    env = SubSceneVecEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, dt, rl_cfg.num_envs, seed, policy_cfg=policy_cfg)
+    env = SubSceneVecEnv(
+        pool,
+        env_cfg,
+        reward_cfg,
+        rl_cfg.key_steps,
+        dt,
+        rl_cfg.num_envs,
+        seed,
+        policy_cfg=policy_cfg,
+        tracker_cfg=tracker_cfg,
+    )
     out_dir = Path(out_dir)
     checkpoint = out_dir / CHECKPOINT_FILE
     resumed = checkpoint.exists()

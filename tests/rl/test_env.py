@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecCheckNan
 
-from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import SubSceneVecEnv, motion_size
 from hybrid.rl.pool import build_pool
-from hybrid.rl.pursuit import pursuit_action
 from hybrid.rl.subscene import ground_truth_key_positions
+from hybrid.rl.tracker import KeyTracker
 from tests.rl.scenes import DT, make_scene, road_lanes, road_scene
 
 RL = RLConfig()
@@ -165,34 +165,32 @@ def _turning_scene():
     return scene
 
 
-@pytest.mark.parametrize("kinematics", [True, False])
-def test_residual_action_with_zero_correction_is_the_pursuit_controller(kinematics):
-    env_cfg = EnvConfig(kinematics=kinematics)
-    residual = _residual_env([_turning_scene()], env_cfg=env_cfg)
-    direct = _env([_turning_scene()], env_cfg=env_cfg)
+@pytest.mark.parametrize("goal_form", ["interpolated", "spline"])
+def test_residual_action_with_zero_correction_is_the_tracker(goal_form):
+    reward_cfg = RewardConfig(goal_form=goal_form)
+    residual = _residual_env([_turning_scene()], reward_cfg=reward_cfg)
+    direct = _env([_turning_scene()], reward_cfg=reward_cfg)
     residual.reset(), direct.reset()
+    tracker = KeyTracker(ENV, TrackerConfig(), DT)
     for _ in range(max(RL.key_steps)):
-        cfg = residual.action_cfg
-        base = pursuit_action(
-            direct.state, direct.goal_centre, direct.t, cfg.pursuit_lookahead, cfg.pursuit_speed_steps, env_cfg, DT
-        )
-        assert np.abs(base).max() <= 1.0
+        base = tracker.act(direct.state, direct.goal_centre, direct.t)  # the path the reward scores
         residual.step(np.zeros((residual.num_envs, 2), np.float32))
         direct.step(base)
         np.testing.assert_allclose(residual.last_positions, direct.last_positions, atol=1e-5)
 
 
-def test_residual_correction_is_bounded_by_its_scale():
+def test_residual_correction_is_bounded_by_its_scale_and_needs_the_bicycle():
     env = _residual_env([_turning_scene()], residual_scale=0.25)
     env.reset()
-    cfg = env.action_cfg
-    base = pursuit_action(env.state, env.goal_centre, env.t, cfg.pursuit_lookahead, cfg.pursuit_speed_steps, ENV, DT)
+    base = KeyTracker(ENV, TrackerConfig(), DT).act(env.state, env.goal_centre, env.t)
     executed = env.vehicle_action(np.full((env.num_envs, 2), 5.0, np.float32))  # clipped to 1 first
     np.testing.assert_allclose(executed, np.clip(base + 0.25, -1.0, 1.0), atol=1e-6)
+    with pytest.raises(ValueError, match=r"env\.kinematics=true"):
+        _residual_env([_turning_scene()], env_cfg=EnvConfig(kinematics=False))
 
 
 @pytest.mark.parametrize("goal_form", ["interpolated", "spline"])
-def test_pursuit_controller_alone_follows_a_bending_future_closely(goal_form):
+def test_tracker_alone_follows_a_bending_future_closely(goal_form):
     env = _residual_env([_turning_scene()], reward_cfg=RewardConfig(goal_form=goal_form))
     env.reset()
     errors = []
@@ -215,3 +213,21 @@ def test_lookahead_steps_show_the_path_further_ahead_in_the_agents_frame():
     np.testing.assert_allclose(
         observation["motion"][0, 11:17], [1 / scale, 0, 5 / (5 * scale), 0, 30 / (40 * scale), 0], atol=1e-5
     )
+
+
+def test_traffic_lights_are_frozen_at_the_last_observed_step():
+    from hybrid.data.scene import TrafficLight
+
+    scene = road_scene()
+    current = scene.current_step
+    lights = scene.lanes.traffic_light
+    lights[:] = TrafficLight.RED  # red while observed ...
+    lights[:, current] = TrafficLight.GREEN  # ... green at the last observed step ...
+    lights[:, current + 1 :] = TrafficLight.RED  # ... and red again in the future the policy must not see
+    env = _env([scene])
+    assert (env.pool.lane_passable[env.pool.lane_valid] == 1.0).all()
+    observation = env.reset()
+    for _ in range(max(RL.key_steps) - 1):
+        valid = observation["lanes_mask"] > 0.5
+        assert (observation["lanes"][valid][..., 6] == 1.0).all()  # passable: the green of the current step
+        observation, *_ = env.step(np.zeros((env.num_envs, 2), np.float32))
