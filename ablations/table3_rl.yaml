@@ -22,5 +22,7 @@ rows:
     label: Transformer-PPO + kinematics (paper's; K/V = lanes)
     paper: {minADE: 0.19, minFDE: 0.43}
   - {key: transformer_kin_agents, label: "Transformer-PPO + kinematics, K/V = lanes + agents (our variant)"}
+  - {key: vanilla_kin_residual, label: "Vanilla-PPO + kinematics, residual on the tracker, spline path (our variant)"}
+  - {key: transformer_kin_residual, label: "Transformer-PPO + kinematics, residual on the tracker, spline path (our variant)"}
   - {key: spline, label: Cubic spline through the key positions (reference)}
   - {key: tracker, label: Kinematic tracker along the key positions (reference)}

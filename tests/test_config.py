@@ -51,6 +51,11 @@ def test_rows_set_what_the_table_varies():
     assert (paper.policy.name, paper.env.kinematics, paper.policy.context) == ("transformer", True, "lanes")
     ours = to_config(_compose("row=transformer_kin_agents"))
     assert (ours.policy.name, ours.env.kinematics, ours.policy.context) == ("transformer", True, "lanes_agents")
+    for row, name in (("transformer_kin_residual", "transformer"), ("vanilla_kin_residual", "mlp")):
+        residual = to_config(_compose(f"row={row}"))
+        assert (residual.policy.name, residual.policy.action, residual.env.kinematics) == (name, "residual", True)
+        assert (residual.reward.goal_form, residual.reward.goal_sigma, residual.row_name) == ("spline", 0.5, row)
+    assert to_config(_compose("row=transformer_kin")).policy.action == "direct"  # the paper's stays as printed
     assert to_config(_compose("row=dir_attr_type_stack")).model.heterogeneity == "dir_attr_type_stack"
 
 
@@ -74,7 +79,12 @@ def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
     ("ablation", "stage", "rows"),
     [
         ("dl_table", "dl", "none,type_attr,dir_attr_type_stack,type_attr_dir_stack"),
-        ("rl_table", "rl", "vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents"),
+        (
+            "rl_table",
+            "rl",
+            "vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents,vanilla_kin_residual,"
+            "transformer_kin_residual",
+        ),
         ("main_table", "hybrid", None),
         ("reward_weights", "rl", None),
     ],
@@ -97,6 +107,9 @@ def test_ablations_are_sweeps(ablation, stage, rows):
         ("data.num_observed=1", "data.num_observed"),
         ("stage.rows=[cv,nonsense]", "stage.rows"),
         ("policy.name=lstm", "policy.name"),
+        ("policy.action=teleport", "policy.action"),
+        ("env.lookahead_steps=[5,1]", "env.lookahead_steps"),
+        ("reward.goal_form=bezier", "reward.goal_form"),
     ],
 )
 def test_bad_values_are_rejected_with_their_key(override, message):

@@ -97,8 +97,18 @@ def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):
     )
     client, found = runs(workspace, "rl_table", ablation="rl_table")
     names = sorted(r.info.run_name for r in found)
-    # the spline and tracker references read no policy: one run of each serves the sweep's five jobs
-    rows = ("vanilla", "vanilla_kin", "transformer", "transformer_kin", "transformer_kin_agents", "spline", "tracker")
+    # the spline and tracker references read no policy: one run of each serves the sweep's seven jobs
+    rows = (
+        "vanilla",
+        "vanilla_kin",
+        "transformer",
+        "transformer_kin",
+        "transformer_kin_agents",
+        "vanilla_kin_residual",
+        "transformer_kin_residual",
+        "spline",
+        "tracker",
+    )
     assert names == sorted(f"{row}/seed0" for row in rows)
     parents = {r.data.tags["mlflow.parentRunId"] for r in found}
     assert len(parents) == 1  # every child under the sweep's one parent

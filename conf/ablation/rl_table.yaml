@@ -9,5 +9,5 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      row: vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents
+      row: vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents,vanilla_kin_residual,transformer_kin_residual
       seed: 0,1,2

@@ -1,0 +1,13 @@
+# @package _global_
+# Table 3 row, our variant (README "Deviations": the residual action): policy=mlp, env=kinematic; the policy
+# outputs a bounded correction to the tracker's action (policy.action=residual) along the spline time-aware path
+# (reward.goal_form=spline), scored with a narrow goal heat map (reward.goal_sigma=0.5 m).
+defaults:
+  - override /policy: mlp
+  - override /env: kinematic
+row_name: vanilla_kin_residual
+policy:
+  action: residual
+reward:
+  goal_form: spline
+  goal_sigma: 0.5
