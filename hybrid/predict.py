@@ -96,7 +96,9 @@ def trained_stage(config: Config, row: str, command: str, tracker: Tracker) -> T
         origin = {"dl_stage": str(dl.parent)} | ({"rl_stage": str(rl.parent)} if rl else {})
     policy = None
     if rl is not None:
-        policy = RLPredictor(rl, trained.policy, trained.env, trained.reward, trained.rl, seed=trained.seed)
+        policy = RLPredictor(
+            rl, trained.policy, trained.env, trained.reward, trained.rl, seed=trained.seed, tracker_cfg=trained.tracker
+        )
     return TrainedStage(DLPredictor.from_checkpoint(dl), policy, origin)
 
 

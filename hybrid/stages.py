@@ -61,7 +61,10 @@ def dl_output_dir(cfg: Config) -> Path:
 
 
 def rl_output_dir(cfg: Config) -> Path:
-    key = config_hash(cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.seed, code_hash(*RL_STAGE_MODULES))
+    tracker = cfg.tracker if cfg.policy.action == "residual" else None  # the residual action trains on the tracker
+    key = config_hash(
+        cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, tracker, cfg.seed, code_hash(*RL_STAGE_MODULES)
+    )
     return Path(cfg.work_dir) / "rl" / key[:KEY_LENGTH]
 
 
@@ -206,7 +209,9 @@ class StageRunner:
         with self._row_run(row) as run:
             keys = self._ground_truth_keys()
             cfg = self.cfg
-            untrained = RLPredictor.untrained(cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed)
+            untrained = RLPredictor.untrained(
+                cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed, tracker_cfg=cfg.tracker
+            )
             initial = self._evaluate_split(
                 run,
                 "val_untrained",
@@ -315,7 +320,7 @@ class StageRunner:
         with file_lock(model.parent.with_name(f"{model.parent.name}.lock")):
             self._ensure_rl_policy(model, run, row)
         run.log_artifact(model, "rl")
-        return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl)
+        return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl, tracker_cfg=cfg.tracker)
 
     def _ensure_rl_policy(self, model: Path, run: Run, row: str) -> None:
         from hybrid.rl.ppo import train_policy
@@ -338,6 +343,7 @@ class StageRunner:
                 log_metrics=run.log_metrics,
                 label=f"PPO {run_name(self._rl_row_name(), cfg.seed)}",
                 evaluate_checkpoint=self._checkpoint_evaluator(),
+                tracker_cfg=cfg.tracker,
             )
             if trained != model:
                 trained.replace(model)
@@ -351,7 +357,9 @@ class StageRunner:
         keys = self._ground_truth_keys(scenes)
 
         def evaluate_policy(policy) -> float:
-            predictor = RLPredictor(None, cfg.policy, cfg.env, cfg.reward, cfg.rl, policy=policy)
+            predictor = RLPredictor(
+                None, cfg.policy, cfg.env, cfg.reward, cfg.rl, policy=policy, tracker_cfg=cfg.tracker
+            )
             return evaluate(predictor.predict(scenes, keys), scenes, cfg.eval)["minADE"]
 
         return evaluate_policy

@@ -76,6 +76,11 @@ def test_rows_set_what_the_table_varies():
     assert (paper.policy.name, paper.env.kinematics, paper.policy.context) == ("transformer", True, "lanes")
     ours = to_config(_compose("row=transformer_kin_agents"))
     assert (ours.policy.name, ours.env.kinematics, ours.policy.context) == ("transformer", True, "lanes_agents")
+    for row, name in (("transformer_kin_residual", "transformer"), ("vanilla_kin_residual", "mlp")):
+        residual = to_config(_compose(f"row={row}"))
+        assert (residual.policy.name, residual.policy.action, residual.env.kinematics) == (name, "residual", True)
+        assert (residual.reward.goal_form, residual.reward.goal_sigma, residual.row_name) == ("spline", 0.5, row)
+    assert to_config(_compose("row=transformer_kin")).policy.action == "direct"  # the paper's stays as printed
     assert to_config(_compose("row=dir_attr_type_stack")).model.heterogeneity == "dir_attr_type_stack"
 
 
@@ -102,7 +107,11 @@ def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
         (
             "rl_table",
             "rl",
-            {"row": "vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents", "seed": "0,1,2"},
+            {
+                "row": "vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents,vanilla_kin_residual,"
+                "transformer_kin_residual",
+                "seed": "0,1,2",
+            },
         ),
         ("main_table", "hybrid", {"seed": "0,1,2"}),
         ("reward_weights", "rl", {"reward": "accuracy,paper,safety", "reward.alpha": "0.5,0.6,0.8,1.0"}),
@@ -123,6 +132,9 @@ def test_ablations_are_sweeps(ablation, stage, params):
         ("data.num_observed=1", "data.num_observed"),
         ("stage.rows=[cv,nonsense]", "stage.rows"),
         ("policy.name=lstm", "policy.name"),
+        ("policy.action=teleport", "policy.action"),
+        ("env.lookahead_steps=[5,1]", "env.lookahead_steps"),
+        ("reward.goal_form=bezier", "reward.goal_form"),
     ],
 )
 def test_bad_values_are_rejected_with_their_key(override, message):

@@ -81,6 +81,8 @@ RL_MEANS = {
     "transformer": 1.1,
     "transformer_kin": 0.8,
     "transformer_kin_agents": 0.85,
+    "vanilla_kin_residual": 0.52,
+    "transformer_kin_residual": 0.48,
     "spline": 0.81,
     "tracker": 0.5,
 }

@@ -30,7 +30,7 @@ from stable_baselines3.common.utils import explained_variance
 
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions
-from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv
 from hybrid.rl.policy import policy_kwargs
 from hybrid.rl.pool import build_pool
@@ -318,6 +318,7 @@ def train_policy(
     checkpoint_every: int = 5,
     label: str = "PPO",
     evaluate_checkpoint: CheckpointEvaluator | None = None,
+    tracker_cfg: TrackerConfig | None = None,
 ) -> Path:
     """Train PPO on sub-scenes of `rl.train_fraction` of `scenes`; returns the saved model zip.
 
@@ -326,7 +327,8 @@ def train_policy(
     finds one resumes from it (the environment's random stream restarts, so a resumed run is not
     bit-identical to an uninterrupted one). With `evaluate_checkpoint`, every `rl.checkpoint_eval_every`
     agent-steps the current policy is evaluated and `checkpoint_val_minADE` logged through `log_metrics`.
-    The progress bar is named `label`.
+    The progress bar is named `label`. `tracker_cfg` is the tracker of
+    `policy.action=residual`.
     """
     if checkpoint_every < 1:
         raise ValueError(f"checkpoint_every = {checkpoint_every} must be at least 1 rollout")
@@ -337,7 +339,18 @@ def train_policy(
     else:
         pool_keys = select_scenes(key_positions, chosen)
     pool = build_pool(pool_scenes, pool_keys, env_cfg, rl_cfg)
-    env = SubSceneVecEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, scene_dt(pool_scenes), rl_cfg.num_envs, seed)
+    dt = scene_dt(pool_scenes)
+    env = SubSceneVecEnv(
+        pool,
+        env_cfg,
+        reward_cfg,
+        rl_cfg.key_steps,
+        dt,
+        rl_cfg.num_envs,
+        seed,
+        policy_cfg=policy_cfg,
+        tracker_cfg=tracker_cfg,
+    )
     out_dir = Path(out_dir)
     checkpoint = out_dir / CHECKPOINT_FILE
     resumed = checkpoint.exists()

@@ -68,10 +68,13 @@ class RLPredictor:
         rl_cfg: RLConfig,
         seed: int = 0,
         policy: ActorCriticPolicy | None = None,
+        tracker_cfg: TrackerConfig | None = None,
     ) -> None:
         """`model_path` None with no `policy`: the initial weights of `seed`; a given `policy` is used as it is
-        (training's checkpoint evaluations) and put back in training mode by its owner."""
-        self.env_cfg, self.reward_cfg, self.rl_cfg = env_cfg, reward_cfg, rl_cfg
+        (training's checkpoint evaluations) and put back in training mode by its owner. `tracker_cfg` is the
+        residual action's tracker (policy.action=residual)."""
+        self.env_cfg, self.reward_cfg, self.rl_cfg, self.policy_cfg = env_cfg, reward_cfg, rl_cfg, policy_cfg
+        self.tracker_cfg = tracker_cfg
         kind = f"rl_{policy_cfg.name}{'_kin' if env_cfg.kinematics else ''}"
         self.device = torch.device(rl_cfg.device)
         if policy is not None:
@@ -99,9 +102,11 @@ class RLPredictor:
         reward_cfg: RewardConfig,
         rl_cfg: RLConfig,
         seed: int = 0,
+        tracker_cfg: TrackerConfig | None = None,
     ) -> RLPredictor:
-        """The randomly initialised policy, for the "beats its own initialisation" check."""
-        return cls(None, policy_cfg, env_cfg, reward_cfg, rl_cfg, seed)
+        """The randomly initialised policy, for the "beats its own initialisation" check (with
+        `policy.action=residual` it is about the tracker: the initial correction is near zero)."""
+        return cls(None, policy_cfg, env_cfg, reward_cfg, rl_cfg, seed, tracker_cfg)
 
     def predict(self, scenes: list[Scene], key_positions: KeyPositions) -> Prediction:
         return self.rollout(scenes, key_positions).prediction()
@@ -124,7 +129,15 @@ class RLPredictor:
         """Every mode of every agent driven by the policy; with a `label`, a progress bar of that name
         counts the simulated steps (modes × horizon)."""
         return simulate(
-            scenes, key_positions, self.env_cfg, self.reward_cfg, self.rl_cfg, lambda _, obs: self.act(obs), label
+            scenes,
+            key_positions,
+            self.env_cfg,
+            self.reward_cfg,
+            self.rl_cfg,
+            lambda _, obs: self.act(obs),
+            label,
+            policy_cfg=self.policy_cfg,
+            tracker_cfg=self.tracker_cfg,
         )
 
 
@@ -160,9 +173,12 @@ def simulate(
     rl_cfg: RLConfig,
     act: Actor,
     label: str | None = None,
+    policy_cfg: PolicyConfig | None = None,
+    tracker_cfg: TrackerConfig | None = None,
 ) -> RolloutResult:
     """Every mode of every agent driven by `act(env, observation)` -> actions [S, 2]; with a `label`, a
-    progress bar of that name counts the simulated steps (modes × horizon)."""
+    progress bar of that name counts the simulated steps (modes × horizon). `policy_cfg` says how the env
+    reads the actions (`policy.action`: direct, or a residual on the `tracker_cfg` tracker); None: direct."""
     futures = {scene.num_future for scene in scenes}
     if len(futures) != 1:
         raise ValueError(f"scenes mix horizons num_future = {sorted(futures)}; a Prediction needs one")
@@ -180,7 +196,18 @@ def simulate(
         pool = build_pool(scenes, key_positions, env_cfg, rl_cfg, ranks=[rank])
         together, pairs = together + int(pool.pairs_together.sum()), pairs + int(pool.pairs_total.sum())
         num_slots = int(pool.num_agents.sum())
-        env = SubSceneVecEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, dt, num_slots, seed=0, shuffle=False)
+        env = SubSceneVecEnv(
+            pool,
+            env_cfg,
+            reward_cfg,
+            rl_cfg.key_steps,
+            dt,
+            num_slots,
+            seed=0,
+            shuffle=False,
+            policy_cfg=policy_cfg,
+            tracker_cfg=tracker_cfg,
+        )
         observation = env.reset()
         rows = pool.rows[env.slot_pool, env.slot_member]
         mode = order[rows, rank]  # each row's rank-r mode

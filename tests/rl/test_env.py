@@ -2,10 +2,11 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecCheckNan
 
-from hybrid.rl.config import EnvConfig, RewardConfig, RLConfig
-from hybrid.rl.env import SubSceneVecEnv
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
+from hybrid.rl.env import SubSceneVecEnv, motion_size
 from hybrid.rl.pool import build_pool
 from hybrid.rl.subscene import ground_truth_key_positions
+from hybrid.rl.tracker import KeyTracker
 from tests.rl.scenes import DT, make_scene, road_lanes, road_scene
 
 RL = RLConfig()
@@ -189,6 +190,79 @@ def test_reward_weights_each_term_then_mixes_own_and_group_mean():
         assert (terms[:, :2] != 0).all()
         seen_collision |= bool((terms[:, 2] != 0).any() and (terms[:, 2] == 0).any())
     assert seen_collision  # some agents collide and others do not
+
+
+def _residual_env(scenes, reward_cfg=REWARD, env_cfg=ENV, **policy):
+    keys = ground_truth_key_positions(scenes, RL.key_steps)
+    pool = build_pool(scenes, keys, env_cfg, RL)
+    count = int(pool.num_agents.sum())
+    cfg = PolicyConfig(action="residual", **policy)
+    return SubSceneVecEnv(pool, env_cfg, reward_cfg, RL.key_steps, DT, count, 0, shuffle=False, policy_cfg=cfg)
+
+
+def _turning_scene():
+    """Two agents whose true futures bend (a constant yaw rate), so the controller has work to do."""
+    scene = make_scene(np.array([[10.0, 0.0], [10.0, -3.5]]), np.array([[8.0, 0.0], [6.0, 0.0]]), road_lanes())
+    current, agents = scene.current_step, scene.agents
+    for a in range(2):
+        heading, position = 0.0, agents.position[a, current].astype(np.float64)
+        for step in range(current + 1, agents.position.shape[1]):
+            heading += 0.03
+            position = position + DT * np.linalg.norm(agents.velocity[a, 0]) * np.array(
+                [np.cos(heading), np.sin(heading)]
+            )
+            agents.position[a, step], agents.heading[a, step] = position, heading
+    return scene
+
+
+@pytest.mark.parametrize("goal_form", ["interpolated", "spline"])
+def test_residual_action_with_zero_correction_is_the_tracker(goal_form):
+    reward_cfg = RewardConfig(goal_form=goal_form)
+    residual = _residual_env([_turning_scene()], reward_cfg=reward_cfg)
+    direct = _env([_turning_scene()], reward_cfg=reward_cfg)
+    residual.reset(), direct.reset()
+    tracker = KeyTracker(ENV, TrackerConfig(), DT)
+    for _ in range(max(RL.key_steps)):
+        base = tracker.act(direct.state, direct.goal_centre, direct.t)  # the path the reward scores
+        residual.step(np.zeros((residual.num_envs, 2), np.float32))
+        direct.step(base)
+        np.testing.assert_allclose(residual.last_positions, direct.last_positions, atol=1e-5)
+
+
+def test_residual_correction_is_bounded_by_its_scale_and_needs_the_bicycle():
+    env = _residual_env([_turning_scene()], residual_scale=0.25)
+    env.reset()
+    base = KeyTracker(ENV, TrackerConfig(), DT).act(env.state, env.goal_centre, env.t)
+    executed = env.vehicle_action(np.full((env.num_envs, 2), 5.0, np.float32))  # clipped to 1 first
+    np.testing.assert_allclose(executed, np.clip(base + 0.25, -1.0, 1.0), atol=1e-6)
+    with pytest.raises(ValueError, match=r"env\.kinematics=true"):
+        _residual_env([_turning_scene()], env_cfg=EnvConfig(kinematics=False))
+
+
+@pytest.mark.parametrize("goal_form", ["interpolated", "spline"])
+def test_tracker_alone_follows_a_bending_future_closely(goal_form):
+    env = _residual_env([_turning_scene()], reward_cfg=RewardConfig(goal_form=goal_form))
+    env.reset()
+    errors = []
+    for step in range(max(RL.key_steps)):
+        env.step(np.zeros((env.num_envs, 2), np.float32))
+        errors.append(np.linalg.norm(env.last_positions - env.goal_centre[:, step], axis=-1))
+    assert np.max(errors) < 0.5
+    assert env.state.speed.min() > 5.0  # it drives, rather than parking on the path's start
+
+
+def test_lookahead_steps_show_the_path_further_ahead_in_the_agents_frame():
+    scene = make_scene(np.array([[10.0, 0.0]]), np.array([[10.0, 0.0]]), road_lanes())
+    env_cfg = EnvConfig(lookahead_steps=[1, 5, 40])
+    env = _env([scene], env_cfg=env_cfg)
+    observation = env.reset()
+    assert observation["motion"].shape == (1, motion_size(env_cfg)) == (1, 17)
+    assert env.observation_space.contains({key: value[0] for key, value in observation.items()})
+    scale = ENV.max_speed * DT
+    # 10 m/s along +x: 1 m and 5 m ahead; 40 steps is past the horizon, so the path's last point (30 m)
+    np.testing.assert_allclose(
+        observation["motion"][0, 11:17], [1 / scale, 0, 5 / (5 * scale), 0, 30 / (40 * scale), 0], atol=1e-5
+    )
 
 
 def test_traffic_lights_are_frozen_at_the_last_observed_step():
