@@ -1,7 +1,9 @@
 # The whole study: data → Table 2 → Table 3 → reward grid → Table 1 (default and dense data) → reports/.
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
 # the whole conf/ tree (a profile or a default it composes changes what every stage computes). A rerun
-# stage is cheap where nothing it uses changed: stage outputs are cached by config hash under .cache/stages.
+# stage is cheap where nothing it uses changed: stage outputs are cached under .cache/stages by config hash and
+# by the source of the modules they import (hybrid/hashing.py), so each stage depends on the whole package here
+# and the finer decision is the stage cache's.
 stages:
   data:
     cmd: python -m hybrid.data.prepare profile=${profile}
@@ -25,11 +27,7 @@ stages:
       && python -m hybrid.report --metrics dl_table --metrics-out metrics/dl_table.json --profile ${profile}
     deps:
       - .cache/data
-      - hybrid/dl
-      - hybrid/data/features.py
-      - hybrid/data/dataset.py
-      - hybrid/eval
-      - hybrid/stages.py
+      - hybrid
       - conf
     params:
       - profile
@@ -43,9 +41,7 @@ stages:
       && python -m hybrid.report --metrics rl_table --metrics-out metrics/rl_table.json --profile ${profile}
     deps:
       - .cache/data
-      - hybrid/rl
-      - hybrid/eval
-      - hybrid/stages.py
+      - hybrid
       - conf
     params:
       - profile
@@ -59,9 +55,7 @@ stages:
       && python -m hybrid.report --metrics reward_weights --metrics-out metrics/reward_weights.json --profile ${profile}
     deps:
       - .cache/data
-      - hybrid/rl
-      - hybrid/eval
-      - hybrid/stages.py
+      - hybrid
       - conf
     params:
       - profile

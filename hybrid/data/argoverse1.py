@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from hybrid.data.errors import DataError
-from hybrid.data.scene import Agents, AgentType, Lanes, Scene
+from hybrid.data.scene import MAX_COORDINATE, Agents, AgentType, Lanes, Scene
 from hybrid.validation import check_range
 
 AV1_NUM_OBSERVED = 20
@@ -183,6 +183,10 @@ def _read_rows(path: Path, require_future: bool) -> _Rows:
         if bad.any():
             raw = frame[column].iloc[int(np.argmax(bad))]
             fail("nan_coordinates", bad, f"column '{column}' is not a finite number ({raw})")
+    for column in ("X", "Y"):
+        far = np.abs(numbers[column]) > MAX_COORDINATE
+        if far.any():
+            fail("coordinate_out_of_range", far, f"column '{column}' exceeds ±{MAX_COORDINATE:g} m (float32 rounding)")
     for column in ("TRACK_ID", "OBJECT_TYPE", "CITY_NAME"):
         empty = frame[column].isna().to_numpy()
         if empty.any():

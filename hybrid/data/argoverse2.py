@@ -24,7 +24,7 @@ from av2.map.map_api import ArgoverseStaticMap
 
 from hybrid.data.errors import DataError
 from hybrid.data.geometry import NUM_LANE_POINTS, resample_polylines
-from hybrid.data.scene import NO_LANE, Agents, AgentType, DrivableArea, Lanes, Scene, TurnDirection
+from hybrid.data.scene import MAX_COORDINATE, NO_LANE, Agents, AgentType, DrivableArea, Lanes, Scene, TurnDirection
 from hybrid.validation import check_range
 
 AV2_NUM_OBSERVED = 50
@@ -209,6 +209,14 @@ def _agents(scenario, path: Path, num_observed: int, num_future: int) -> Agents:
         if bad.any():
             track = tracks[track_of_state[np.argmax(bad)]].track_id
             raise DataError(path, "nan_coordinates", f"column {name!r} is not finite in track {track!r}")
+    far = np.abs(states[:, 2:4]) > MAX_COORDINATE
+    if far.any():
+        track = tracks[track_of_state[np.argmax(far.any(axis=1))]].track_id
+        raise DataError(
+            path,
+            "coordinate_out_of_range",
+            f"a position exceeds ±{MAX_COORDINATE:g} m (float32 rounding) in track {track!r}",
+        )
     step = states[:, 0].astype(np.int64) - first_step
     in_window = (step >= 0) & (step < num_steps)
     present = np.bincount(track_of_state[in_window], minlength=len(tracks)) > 0
@@ -277,6 +285,12 @@ def map_lanes(static_map: ArgoverseStaticMap, path: Path, num_steps: int, num_la
         if bad.any():
             lane_id = lane_ids[int(np.argmax(bad))]
             raise DataError(path, "nan_coordinates", f"lane segment {lane_id} has a non-finite {name}")
+        far = (np.abs(points) > MAX_COORDINATE).any(axis=(1, 2))
+        if far.any():
+            lane_id = lane_ids[int(np.argmax(far))]
+            raise DataError(
+                path, "coordinate_out_of_range", f"lane segment {lane_id}'s {name} exceeds ±{MAX_COORDINATE:g} m"
+            )
 
     index_of = {lane_id: i for i, lane_id in enumerate(lane_ids)}
 

@@ -41,6 +41,9 @@ class TurnDirection(IntEnum):
 
 
 NO_LANE = -1  # padding value in every lane-index array
+# m: Scene positions are float32, whose spacing stays under 1 cm below 1e5 m (0.5 m at 1e7): the loaders reject
+# coordinates beyond it rather than keep silently rounded geometry (AV1 and AV2 city frames span a few km)
+MAX_COORDINATE = 1e5
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,9 @@
 """Bad input, tried systematically: every loader gets corrupted copies of real files.
 
 Each corrupted file must either raise `DataError` naming the file, or load into a valid Scene on
-which the baselines give finite metrics. Any other exception, or a NaN, fails the test.
+which the baselines give finite metrics and which differs from the uncorrupted file's Scene only as its
+corruption allows (`HARMLESS`): a corruption that loads without a declared, checked effect fails, so a loader
+cannot accept damaged data by returning some valid-looking scene. Any other exception, or a NaN, fails.
 """
 
 from __future__ import annotations
@@ -60,8 +62,71 @@ def check_scene(scene: Scene) -> None:
     assert np.isfinite(scene.lanes.left_boundary).all() and np.isfinite(scene.lanes.right_boundary).all()
 
 
-def check_outcome(loader: str, load: Callable[[], Scene], item: Path, reference: Scene) -> None:
-    """DataError naming `item` (or a file inside it), or a valid Scene with finite baseline metrics."""
+def same_agents(scene: Scene, reference: Scene, fewer_valid: bool = False) -> None:
+    """The agents of the uncorrupted file, unchanged. With `fewer_valid`, a non-focal track may have lost
+    steps (its kept positions unchanged) or, left with one point, be dropped and listed in the scene's
+    `single_point_track_ids` (counted, not silent)."""
+    agents, ref = scene.agents, reference.agents
+    row_of = {agent_id: row for row, agent_id in enumerate(ref.id)}
+    dropped = set(ref.id) - set(agents.id)
+    assert set(agents.id) <= set(ref.id)
+    if fewer_valid:
+        assert dropped <= set(scene.metadata.get("single_point_track_ids", [])), dropped
+    else:
+        assert not dropped, dropped
+    rows = np.array([row_of[agent_id] for agent_id in agents.id])
+    assert (agents.type == ref.type[rows]).all() and (agents.focal == ref.focal[rows]).all()
+    ref_valid = ref.valid[rows]
+    if fewer_valid:
+        assert not (agents.valid & ~ref_valid).any() and (agents.valid[agents.focal] == ref_valid[agents.focal]).all()
+    else:
+        assert (agents.valid == ref_valid).all()
+    valid = agents.valid
+    np.testing.assert_array_equal(agents.position[valid], ref.position[rows][valid])
+    intact = (agents.valid == ref_valid).all(axis=1)  # headings are derived from neighbouring steps
+    np.testing.assert_array_equal(agents.heading[intact][valid[intact]], ref.heading[rows][intact][valid[intact]])
+
+
+def same_lanes(scene: Scene, reference: Scene) -> None:
+    np.testing.assert_array_equal(scene.lanes.centerline, reference.lanes.centerline)
+    np.testing.assert_array_equal(scene.lanes.left_boundary, reference.lanes.left_boundary)
+
+
+def fewer_lanes(scene: Scene, reference: Scene) -> None:
+    """Lanes dropped (a lane or the whole map), never altered: every kept centerline is one of the reference's."""
+    assert len(scene.lanes) < len(reference.lanes)
+    kept = {line.tobytes() for line in reference.lanes.centerline}
+    assert all(line.tobytes() in kept for line in scene.lanes.centerline)
+
+
+def one_lane_collapsed(scene: Scene, reference: Scene) -> None:
+    """A lane reduced to one point stays, as that point (every resampled point equal); the others unchanged."""
+    assert len(scene.lanes) == len(reference.lanes)
+    changed = np.flatnonzero((scene.lanes.centerline != reference.lanes.centerline).any(axis=(1, 2)))
+    assert changed.size <= 1, changed
+    for lane in changed:
+        assert (scene.lanes.centerline[lane] == scene.lanes.centerline[lane, :1]).all()
+
+
+# what a corruption may do to the Scene when its file still loads; any other corruption must raise DataError
+HARMLESS: dict[str, Callable[[Scene, Scene], None]] = {
+    "unsorted": lambda scene, ref: (same_agents(scene, ref), same_lanes(scene, ref)),
+    "one_point_track": lambda scene, ref: (same_agents(scene, ref, fewer_valid=True), same_lanes(scene, ref)),
+    "no_drivable_area": lambda scene, ref: (same_agents(scene, ref), same_lanes(scene, ref)),
+    "dangling_links": lambda scene, ref: (same_agents(scene, ref), same_lanes(scene, ref)),
+    "nan_lane": lambda scene, ref: (same_agents(scene, ref), same_lanes(scene, ref)),
+    "lane_missing_key": lambda scene, ref: (same_agents(scene, ref), same_lanes(scene, ref)),
+    "no_lanes": lambda scene, ref: (same_agents(scene, ref), fewer_lanes(scene, ref)),
+    "no_map": lambda scene, ref: (same_agents(scene, ref), fewer_lanes(scene, ref)),
+    "one_point_lane": lambda scene, ref: (same_agents(scene, ref), one_lane_collapsed(scene, ref)),
+}
+
+
+def check_outcome(
+    loader: str, load: Callable[[], Scene], item: Path, reference: Scene, mutations: list[str] | None = None
+) -> None:
+    """DataError naming `item` (or a file inside it), or a valid Scene with finite baseline metrics whose
+    difference from `reference` each of its `mutations` declares (`HARMLESS`; checked one at a time)."""
     try:
         scene = load()
     except DataError as error:
@@ -70,6 +135,12 @@ def check_outcome(loader: str, load: Callable[[], Scene], item: Path, reference:
         OUTCOMES[(loader, f"DataError:{error.problem}")] += 1
         return
     check_scene(scene)
+    undeclared = [name for name in mutations or [] if name not in HARMLESS]
+    assert not undeclared, f"{undeclared} loaded without an error: no declared harmless effect"
+    if mutations is not None and len(mutations) == 1:
+        HARMLESS[mutations[0]](scene, reference)
+    elif mutations:  # combined: what every one of them keeps, the agents' recorded states
+        same_agents(scene, reference, fewer_valid="one_point_track" in mutations)
     scenes = [reference, scene]  # the reference keeps a scored focal agent when the mutation removed it
     for predictor in (ConstantVelocityPredictor(), LaneFollowingPredictor()):
         metrics = evaluate(predictor.predict(scenes), scenes, EvalConfig())
@@ -191,7 +262,7 @@ def _write_av1(frame: pd.DataFrame, mutations: list[str], seed: int) -> Path:
 def test_av1_single_corruption(av1_source, mutation: str, seed: int):
     frame, reference = av1_source
     path = _write_av1(frame, [mutation], seed)
-    check_outcome("av1", lambda: load_av1_csv(path), path, reference)
+    check_outcome("av1", lambda: load_av1_csv(path), path, reference, [mutation])
 
 
 @settings(FUZZ, max_examples=40)
@@ -202,7 +273,7 @@ def test_av1_single_corruption(av1_source, mutation: str, seed: int):
 def test_av1_combined_corruptions(av1_source, mutations: list[str], seed: int):
     frame, reference = av1_source
     path = _write_av1(frame, mutations, seed)
-    check_outcome("av1", lambda: load_av1_csv(path), path, reference)
+    check_outcome("av1", lambda: load_av1_csv(path), path, reference, mutations)
 
 
 # ---- Argoverse 2 scenarios (parquet + map json) --------------------------------------------------
@@ -366,7 +437,7 @@ def _write_av2(frame: pd.DataFrame, archive: dict, mutations: list[str], seed: i
 def test_av2_single_corruption(av2_source, mutation: str, seed: int):
     frame, archive, reference = av2_source
     directory = _write_av2(frame, archive, [mutation], seed)
-    check_outcome("av2", lambda: load_av2_scenario(directory), directory, reference)
+    check_outcome("av2", lambda: load_av2_scenario(directory), directory, reference, [mutation])
 
 
 @settings(FUZZ, max_examples=15)
@@ -379,7 +450,7 @@ def test_av2_single_corruption(av2_source, mutation: str, seed: int):
 def test_av2_combined_corruptions(av2_source, mutations: list[str], seed: int):
     frame, archive, reference = av2_source
     directory = _write_av2(frame, archive, mutations, seed)
-    check_outcome("av2", lambda: load_av2_scenario(directory), directory, reference)
+    check_outcome("av2", lambda: load_av2_scenario(directory), directory, reference, mutations)
 
 
 # ---- through load_splits: fail naming the file, or skip and count ----------------------------------
