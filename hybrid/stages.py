@@ -457,13 +457,6 @@ class StageRunner:
         run.log_metrics(metrics)
         self.results.setdefault(row, {}).update(metrics)
 
-
-def mode_entropy(probabilities: np.ndarray) -> float:
-    """Mean entropy (nats) of the mode probabilities over the predicted agents: log K for uniform modes,
-    0 for a single sure mode, so it says how informative the probabilities are."""
-    p = np.clip(probabilities.astype(np.float64), 1e-12, 1.0)
-    return float(-(p * np.log(p)).sum(axis=-1).mean()) if p.size else 0.0
-
     def _evaluate_split(
         self, run: Run, name: str, prediction: Prediction, label: str = "evaluation"
     ) -> dict[str, float]:
@@ -475,6 +468,13 @@ def mode_entropy(probabilities: np.ndarray) -> float:
         atomic_write(path, table.to_parquet(index=False))
         run.log_artifact(path, PER_SCENE_DIR)
         return means
+
+
+def mode_entropy(probabilities: np.ndarray) -> float:
+    """Mean entropy (nats) of the mode probabilities over the predicted agents: log K for uniform modes,
+    0 for a single sure mode, so it says how informative the probabilities are."""
+    p = np.clip(probabilities.astype(np.float64), 1e-12, 1.0)
+    return float(-(p * np.log(p)).sum(axis=-1).mean()) if p.size else 0.0
 
 
 def run_stage(cfg: Config, config_yaml: str, tracker: Tracker) -> Results:
