@@ -28,6 +28,7 @@ from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
 from hybrid.files import atomic_write, file_lock
 from hybrid.hashing import code_hash, config_hash
+from hybrid.rl.config import EnvConfig
 from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state, run_name
@@ -195,10 +196,16 @@ class StageRunner:
             extra = {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
             self._evaluate(run, "tracker", rollout.prediction(), extra)
 
-    def _tracker_env(self):
-        """The tracker drives the bicycle model whatever the job's env: in a Table 3 sweep the point-mass
-        jobs share the kinematic jobs' one tracker run."""
-        return dataclasses.replace(self.cfg.env, kinematics=True)
+    def _tracker_env(self) -> EnvConfig:
+        """The tracker drives the bicycle model whatever the job's env: a point-mass job takes the bicycle's
+        default bounds (those of conf/env/kinematic.yaml), so in a Table 3 sweep the point-mass jobs share the
+        kinematic jobs' one tracker run."""
+        env = self.cfg.env
+        if env.kinematics:
+            return env
+        bicycle = EnvConfig()
+        bounds = ("wheelbase", "max_steer", "max_steer_increment", "max_speed_increment")
+        return dataclasses.replace(env, kinematics=True, **{name: getattr(bicycle, name) for name in bounds})
 
     def _tracker(self) -> TrackerPredictor:
         cfg = self.cfg

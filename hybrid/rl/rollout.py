@@ -106,7 +106,7 @@ class RLPredictor:
     ) -> RLPredictor:
         """The randomly initialised policy, for the "beats its own initialisation" check (with
         `policy.action=residual` it is about the tracker: the initial correction is near zero)."""
-        return cls(None, policy_cfg, env_cfg, reward_cfg, rl_cfg, seed, tracker_cfg)
+        return cls(None, policy_cfg, env_cfg, reward_cfg, rl_cfg, seed, tracker_cfg=tracker_cfg)
 
     def predict(self, scenes: list[Scene], key_positions: KeyPositions) -> Prediction:
         return self.rollout(scenes, key_positions).prediction()
