@@ -354,7 +354,10 @@ class StageRunner:
             )
             if trained != model:
                 trained.replace(model)
-            run.log_metrics({"rl_train_seconds": time.perf_counter() - started})
+            trained_metrics = {"rl_train_seconds": time.perf_counter() - started}
+            if cfg.rl.checkpoint_eval_every > 0:  # the subset size behind checkpoint_val_minADE (the report's n_scenes)
+                trained_metrics["checkpoint_val_scenes"] = float(min(cfg.rl.checkpoint_eval_scenes, len(self.val)))
+            run.log_metrics(trained_metrics)
 
     def _checkpoint_evaluator(self):
         """Val minADE of a policy mid-training: deterministic rollouts with ground-truth keys on the first
