@@ -86,7 +86,11 @@ class StageRunner:
                 f"config key 'data.num_val' = {cfg.data.num_val}: the val split of data={cfg.data.name} is empty "
                 f"({where}), so there is nothing to evaluate"
             )
-        self.test: list[Scene] = self.data.splits["test"]
+        # test_* metrics need futures: a leaderboard test set (AV1 test_obs, AV2 test) has none, so it is not scored
+        test = self.data.splits["test"]
+        self.test: list[Scene] = test if any((s.agents.focal & s.agents.valid[:, -1]).any() for s in test) else []
+        if test and not self.test:
+            log.info("test split: %d scenes without ground-truth futures; no test_* metrics", len(test))
         self.results: Results = {}
         self._dl = None  # the DL predictor, once a row has trained or loaded it
         config = dataclasses.asdict(cfg)
