@@ -105,7 +105,7 @@ def test_dl_stage_trains_on_replicated_argoverse2(workspace, shared_data, tmp_pa
     assert VAL_KEYS | {"val_DAC", "dl_train_seconds"} <= set(metrics) and math.isfinite(metrics["val_minFDE"])
 
 
-def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):
+def test_rl_table_sweep_logs_every_row_once_and_a_readable_recording(workspace):
     result = train(
         workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900
     )
@@ -142,15 +142,15 @@ def test_rl_table_sweep_logs_four_rows_and_a_readable_recording(workspace):
     local = client.download_artifacts(paper_row.info.run_id, "rerun/rollouts.rrd", str(workspace))
     entities = {str(chunk.entity_path) for chunk in rr.chunk.RrdReader(local).stream()}
     assert any(e.endswith("/rl/agents") for e in entities) and any(e.endswith("/map/centerlines") for e in entities)
-    # within the sweep, the spline reference ran once and the three later jobs skipped it
-    assert skipped_rows(result) == ["spline"] * 3
+    # within the sweep, each reference ran once and the six later jobs skipped it
+    policies, references = rows[:-2], ("spline", "tracker")
+    assert sorted(skipped_rows(result)) == sorted(references * (len(policies) - 1))
 
-    # rerunning the finished sweep skips each of its 4 jobs' 2 rows and logs no new row run
+    # rerunning the finished sweep skips each of its 7 jobs' 3 rows and logs no new row run
     again = train(
         workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900
     )
-    policies = ["vanilla", "vanilla_kin", "transformer", "transformer_kin"]
-    assert sorted(skipped_rows(again)) == sorted([*policies, *["spline"] * 4])
+    assert sorted(skipped_rows(again)) == sorted([*policies, *references * len(policies)])
     _, after = runs(workspace, "rl_table", ablation="rl_table")
     assert sorted(r.info.run_id for r in after) == sorted(r.info.run_id for r in found)
 
