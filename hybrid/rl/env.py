@@ -51,6 +51,9 @@ MOTION_FEATURES = 13  # with one look-ahead step (env.lookahead_steps = [1]); 2 
 LANE_FEATURES = 7
 AGENT_FEATURES = 6
 REWARD_TERMS = ("goal", "smooth", "collision")
+# the road-boundary segments each slot can reach are re-selected every this many steps (`_select_boundary`)
+BOUNDARY_WINDOW_STEPS = 10
+_REACH_MARGIN = 0.5  # m, slack on the reach bound for float32 rounding
 _LANE_WIDTH = 4.0  # m, scale of the lane-boundary offsets in the observation
 
 
@@ -289,6 +292,29 @@ class SubSceneVecEnv(VecEnv):
         self.episode_return = np.zeros(num_slots, np.float64)
         self.episode_start = time.perf_counter()
 
+    def _select_boundary(self) -> None:
+        """Keep, per slot, the road-boundary segments it can come within `d_collision` of during the next
+        `BOUNDARY_WINDOW_STEPS` steps. The collision term only asks whether one is that near, so the others
+        cannot change a reward: the same terms at a fraction of the segments (a group holds thousands)."""
+        state, cfg = self.state, self.env_cfg
+        speed = np.maximum(state.speed, np.linalg.norm(state.velocity, axis=-1))
+        # the fastest the slot can go at each step of the window: per-axis increments bound |Δv| by √2 of one
+        gain = np.arange(1, BOUNDARY_WINDOW_STEPS + 1) * np.sqrt(2.0) * cfg.max_speed_increment
+        travel = np.minimum(cfg.max_speed, speed[:, None] + gain).sum(axis=-1) * self.dt
+        reach = travel + self.reward_cfg.d_collision + _REACH_MARGIN
+        squared = rewards.squared_distance_to_segments(state.position, self.boundary_start, self.boundary_end)
+        near = self.boundary_valid & (squared <= (reach * reach)[:, None])
+        slot, segment = np.nonzero(near)
+        count = near.sum(axis=-1)
+        column = np.arange(len(slot)) - np.repeat(np.cumsum(count) - count, count)
+        width = max(int(count.max(initial=0)), 1)
+        self.near_boundary_start = np.zeros((self.num_envs, width, 2), np.float32)
+        self.near_boundary_end = np.zeros((self.num_envs, width, 2), np.float32)
+        self.near_boundary_valid = np.zeros((self.num_envs, width), bool)
+        self.near_boundary_start[slot, column] = self.boundary_start[slot, segment]
+        self.near_boundary_end[slot, column] = self.boundary_end[slot, segment]
+        self.near_boundary_valid[slot, column] = True
+
     def _observed_lanes(self, start: np.ndarray) -> np.ndarray:
         """[S, max_lanes] group lanes each slot observes: all of them in order when the group has no more
         lanes than the observation, else the `max_lanes` nearest the slot's start and key positions."""
@@ -364,7 +390,7 @@ class SubSceneVecEnv(VecEnv):
         smooth = rewards.smooth_reward(state.accel, state.angle_increment, self.reward_cfg)
         to_agents = rewards.min_distance_to_points(state.position, state.position[self.mates], self.mate_valid)
         to_road = rewards.min_distance_to_segments(
-            state.position, self.boundary_start, self.boundary_end, self.boundary_valid
+            state.position, self.near_boundary_start, self.near_boundary_end, self.near_boundary_valid
         )
         collision = rewards.collision_reward(np.minimum(to_agents, to_road), self.reward_cfg)
         return np.stack([goal, smooth, collision], axis=-1)
@@ -390,6 +416,8 @@ class SubSceneVecEnv(VecEnv):
         return np.clip(base + self.action_cfg.residual_scale * actions, -1.0, 1.0)
 
     def step_wait(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        if self.t % BOUNDARY_WINDOW_STEPS == 0:
+            self._select_boundary()
         self.state = vehicle.step(self.state, self.vehicle_action(self._actions), self.env_cfg, self.dt)
         self.t += 1
         terms = self._reward_terms()

@@ -74,13 +74,19 @@ def min_distance_to_points(points: np.ndarray, others: np.ndarray, valid: np.nda
     return np.sqrt(np.where(valid, dx * dx + dy * dy, np.inf).min(axis=-1, initial=np.inf))
 
 
-def min_distance_to_segments(points: np.ndarray, start: np.ndarray, end: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Distance from each of `S` points to the nearest valid one of its `B` segments ([S, B, 2]); inf if none."""
+def squared_distance_to_segments(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """[S, B] squared distance from each of `S` points to each of its `B` segments ([S, B, 2])."""
     ex, ey = end[..., 0] - start[..., 0], end[..., 1] - start[..., 1]
     dx, dy = points[:, None, 0] - start[..., 0], points[:, None, 1] - start[..., 1]
     fraction = np.clip((dx * ex + dy * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0, 1.0)
     nx, ny = dx - fraction * ex, dy - fraction * ey
-    return np.sqrt(np.where(valid, nx * nx + ny * ny, np.inf).min(axis=-1, initial=np.inf))
+    return nx * nx + ny * ny
+
+
+def min_distance_to_segments(points: np.ndarray, start: np.ndarray, end: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Distance from each of `S` points to the nearest valid one of its `B` segments ([S, B, 2]); inf if none."""
+    squared = squared_distance_to_segments(points, start, end)
+    return np.sqrt(np.where(valid, squared, np.inf).min(axis=-1, initial=np.inf))
 
 
 def collision_reward(min_distance: np.ndarray, cfg: RewardConfig) -> np.ndarray:

@@ -2,6 +2,9 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecCheckNan
 
+from hybrid.data.config import SyntheticConfig
+from hybrid.data.synthetic.generate import generate_scenes
+from hybrid.rl import reward as rewards
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import SubSceneVecEnv, motion_size
 from hybrid.rl.pool import build_pool
@@ -281,3 +284,29 @@ def test_traffic_lights_are_frozen_at_the_last_observed_step():
         valid = observation["lanes_mask"] > 0.5
         assert (observation["lanes"][valid][..., 6] == 1.0).all()  # passable: the green of the current step
         observation, *_ = env.step(np.zeros((env.num_envs, 2), np.float32))
+
+
+@pytest.mark.parametrize("kinematics", [True, False])
+def test_collision_term_over_the_near_boundary_equals_the_one_over_every_segment(kinematics):
+    # full throttle and hard steering: the slots go as far as the action bounds let them, the case the
+    # reach bound of SubSceneVecEnv._select_boundary must cover
+    scenes = generate_scenes(SyntheticConfig(), 20, 30, 0.1, 6, 3)
+    env = _env(scenes, env_cfg=EnvConfig(kinematics=kinematics))
+    env.reset()
+    rng = np.random.default_rng(0)
+    near_collisions = 0
+    for _ in range(RL.key_steps[-1]):
+        actions = np.stack([rng.uniform(-1, 1, env.num_envs), np.ones(env.num_envs)], axis=-1).astype(np.float32)
+        env.step(actions)
+        if env.t == 0:  # the episode ended and the env repacked
+            break
+        position = env.state.position
+        every = rewards.min_distance_to_segments(position, env.boundary_start, env.boundary_end, env.boundary_valid)
+        near = rewards.min_distance_to_segments(
+            position, env.near_boundary_start, env.near_boundary_end, env.near_boundary_valid
+        )
+        assert env.near_boundary_valid.shape[1] < env.boundary_valid.shape[1]
+        np.testing.assert_array_equal(near < REWARD.d_collision, every < REWARD.d_collision)
+        assert (near >= every).all()
+        near_collisions += int((every < REWARD.d_collision).sum())
+    assert near_collisions > 0
