@@ -24,6 +24,7 @@ stages:
   dl_table:
     cmd: >-
       python -m hybrid.train -m ablation=dl_table profile=${profile} seed=${seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics dl_table --metrics-out metrics/dl_table.json --profile ${profile}
     deps:
       - .cache/data
@@ -32,12 +33,15 @@ stages:
     params:
       - profile
       - seeds
+      - jobs
+      - threads
     metrics:
       - metrics/dl_table.json:
           cache: false
   rl_table:
     cmd: >-
       python -m hybrid.train -m ablation=rl_table profile=${profile} seed=${seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics rl_table --metrics-out metrics/rl_table.json --profile ${profile}
     deps:
       - .cache/data
@@ -46,12 +50,15 @@ stages:
     params:
       - profile
       - seeds
+      - jobs
+      - threads
     metrics:
       - metrics/rl_table.json:
           cache: false
   reward_weights:
     cmd: >-
-      python -m hybrid.train -m ablation=reward_weights profile=${profile}
+      python -m hybrid.train -m ablation=reward_weights profile=${profile} reward.alpha=0.6,1.0
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics reward_weights --metrics-out metrics/reward_weights.json --profile ${profile}
     deps:
       - .cache/data
@@ -59,12 +66,15 @@ stages:
       - conf
     params:
       - profile
+      - jobs
+      - threads
     metrics:
       - metrics/reward_weights.json:
           cache: false
   main_table:
     cmd: >-
       python -m hybrid.train -m ablation=main_table profile=${profile} seed=${seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics main_table --metrics-out metrics/main_table.json --profile ${profile}
     deps:
       - .cache/data
@@ -73,12 +83,15 @@ stages:
     params:
       - profile
       - seeds
+      - jobs
+      - threads
     metrics:
       - metrics/main_table.json:
           cache: false
   main_table_dense:
     cmd: >-
-      python -m hybrid.train -m ablation=main_table_dense profile=${profile} seed=${seeds}
+      python -m hybrid.train -m ablation=main_table_dense profile=${profile} seed=${dense_seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics main_table_dense --metrics-out metrics/main_table_dense.json
       --profile ${profile}
     deps:
@@ -86,7 +99,9 @@ stages:
       - conf
     params:
       - profile
-      - seeds
+      - dense_seeds
+      - jobs
+      - threads
     metrics:
       - metrics/main_table_dense.json:
           cache: false

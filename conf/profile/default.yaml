@@ -1,10 +1,11 @@
 # @package _global_
-# Laptop scale, sized so that `dvc repro` (12 DL + 24 RL trainings and every table) fits in 90 minutes on
-# 2 cores, and `python -m hybrid.train` (one DL + one RL training + every reference row) in about 7.
+# Laptop scale: `dvc repro` (14 DL + 29 RL trainings and every table, three jobs at a time) is sized for about
+# 100 minutes on 2 cores; `python -m hybrid.train` runs one DL + one RL training and every reference row. Every
+# row is scored on 1000 val scenes: 250 cannot resolve the 2-3% differences the paper's claims are about.
 profile_name: default
 data:
   num_train: 6000
-  num_val: 250
+  num_val: 1000
   num_test: 250
 trainer:
   # one pass over 6000 scenes in minibatches of 16: on a CPU budget the number of optimizer steps is what

@@ -13,6 +13,8 @@ any other split is shuffled globally, as torch's `RandomSampler` does.
 
 from __future__ import annotations
 
+import multiprocessing
+import multiprocessing.context
 from collections.abc import Iterator, Sequence
 from dataclasses import fields
 
@@ -65,9 +67,21 @@ def feature_bytes(features: SceneFeatures) -> int:
     )
 
 
+def worker_context(num_workers: int) -> multiprocessing.context.BaseContext | None:
+    """The platform's own start method for loader workers. A job of Hydra's joblib launcher runs in a loky
+    process, whose default context cannot start a DataLoader's workers."""
+    return multiprocessing.get_context(multiprocessing.get_all_start_methods()[0]) if num_workers > 0 else None
+
+
 def featurise_all(dataset: SceneDataset, num_workers: int) -> list[SceneFeatures]:
     """Every scene's features, computed once in `num_workers` processes (in order)."""
-    loader = DataLoader(dataset, batch_size=32, num_workers=num_workers, collate_fn=_items)
+    loader = DataLoader(
+        dataset,
+        batch_size=32,
+        num_workers=num_workers,
+        collate_fn=_items,
+        multiprocessing_context=worker_context(num_workers),
+    )
     features: list[SceneFeatures] = []
     for items in loader:
         features.extend(f for _, f in items)
@@ -143,4 +157,5 @@ def make_loader(
         collate_fn=collate,
         generator=generator,
         persistent_workers=num_workers > 0,
+        multiprocessing_context=worker_context(num_workers),
     )

@@ -39,3 +39,17 @@ def test_loader_order_is_global_within_the_budget_and_shard_local_beyond(tmp_pat
         frozenset({2, 3}),
         frozenset({4, 5}),
     }
+
+
+def _batches_in_this_process(scenes) -> int:
+    loader = make_loader(scenes, batch_size=2, shuffle=False, num_workers=1, seed=0, cache_graphs=True)
+    return sum(1 for _ in loader)
+
+
+def test_loader_workers_start_inside_a_joblib_job():
+    # a job of `hydra/launcher=joblib` runs in a loky process, whose default context cannot start them
+    from joblib import Parallel, delayed
+
+    scenes = [_scene(i, num_steps=12) for i in range(4)]
+    counts = Parallel(n_jobs=2, backend="loky")(delayed(_batches_in_this_process)(scenes) for _ in range(2))
+    assert counts == [2, 2]
