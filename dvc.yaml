@@ -1,4 +1,4 @@
-# The whole study: data → Table 2 → Table 3 → reward grid → Table 1 (default and dense data) → reports/.
+# The whole study: data → Table 2 → Table 3 → reward grid → Table 1 → reports/.
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
 # the whole conf/ tree (a profile or a default it composes changes what every stage computes). A rerun
 # stage is cheap where nothing it uses changed: stage outputs are cached under .cache/stages by config hash and
@@ -57,7 +57,7 @@ stages:
           cache: false
   reward_weights:
     cmd: >-
-      python -m hybrid.train -m ablation=reward_weights profile=${profile} reward.alpha=0.6,1.0
+      python -m hybrid.train -m ablation=reward_weights profile=${profile} reward.alpha=0.6
       hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics reward_weights --metrics-out metrics/reward_weights.json --profile ${profile}
     deps:
@@ -88,25 +88,10 @@ stages:
     metrics:
       - metrics/main_table.json:
           cache: false
-  main_table_dense:
-    cmd: >-
-      python -m hybrid.train -m ablation=main_table_dense profile=${profile} seed=${dense_seeds}
-      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
-      && python -m hybrid.report --metrics main_table_dense --metrics-out metrics/main_table_dense.json
-      --profile ${profile}
-    deps:
-      - hybrid
-      - conf
-    params:
-      - profile
-      - dense_seeds
-      - jobs
-      - threads
-    metrics:
-      - metrics/main_table_dense.json:
-          cache: false
   report:
-    cmd: python -m hybrid.report --profile ${profile}
+    # the dense-interaction table (ablation=main_table_dense) is not in the study: one seed of it would add about
+    # 35 minutes on 2 cores (estimated from this study's row costs). README, "The whole study with DVC"
+    cmd: python -m hybrid.report --profile ${profile} --tables dl_table,rl_table,reward_weights,main_table
     params:
       - profile
     deps:
@@ -116,11 +101,8 @@ stages:
       - metrics/rl_table.json
       - metrics/reward_weights.json
       - metrics/main_table.json
-      - metrics/main_table_dense.json
     outs:
       - reports/table1_main.md:
-          cache: false
-      - reports/table1_main_dense.md:
           cache: false
       - reports/table2_dl_heterogeneity.md:
           cache: false

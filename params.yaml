@@ -1,8 +1,6 @@
 # What `dvc repro` passes to every stage as Hydra overrides. `dvc exp run -S profile=smoke` switches scale.
 profile: default
 seeds: 0,1,2
-# the dense-interaction table trains its own DL and RL stages: two seeds keep the study near 100 minutes
-dense_seeds: 0,1
 # every sweep runs `jobs` jobs at once (Hydra's joblib launcher), each with `threads` torch threads: on 2 cores
 # three one-thread jobs finish a sweep sooner than one two-thread job at a time (a 3-seed sweep in one round)
 jobs: 3

@@ -10,6 +10,10 @@ fused flash attention kernel that the math kernel replaces on CPU (`policy.cpu_a
 Both envs run the same vehicle model, observation and reward code on synthetic scenes; the per-agent env
 drives one agent per env (the other agents of its group replay a constant-velocity motion, so there is
 no sub-scene reward mixing) and is wrapped in SB3's DummyVecEnv, as a plain implementation would be.
+`rollout_speedup_vs_every_segment` times an evaluation rollout (the kinematic tracker on ground-truth keys,
+every agent of every scene at once, as the stages score a split) with the collision term over the road-boundary
+segments each slot can reach (`SubSceneVecEnv._select_boundary`) against the same rollout over every segment of
+the group, alternating; both must give identical trajectories and reward terms.
 Prints JSON: `python -m benchmarks.bench_rl [--quick]`.
 """
 
@@ -33,11 +37,12 @@ from hybrid.data.config import SyntheticConfig
 from hybrid.data.synthetic.generate import generate_scenes
 from hybrid.rl import reward as rewards
 from hybrid.rl import vehicle
-from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import SubSceneVecEnv, action_space, agent_features, lane_features, motion_features
 from hybrid.rl.env import observation_space as make_observation_space
 from hybrid.rl.pool import EpisodePool, build_pool
 from hybrid.rl.ppo import make_model
+from hybrid.rl.rollout import TrackerPredictor
 from hybrid.rl.subscene import ground_truth_key_positions
 from hybrid.runtime import configure_threads
 
@@ -266,6 +271,45 @@ def paired_ppo(
     }
 
 
+def _every_segment(env: SubSceneVecEnv) -> None:
+    """The reference: the collision term over every road-boundary segment of the slot's group."""
+    env.near_boundary_start, env.near_boundary_end = env.boundary_start, env.boundary_end
+    env.near_boundary_valid = env.boundary_valid
+
+
+def evaluation_rollout(num_scenes: int, repeats: int) -> dict[str, float]:
+    """Scenes/s of a tracker rollout over `num_scenes` scenes, near-boundary window vs every segment."""
+    rl_cfg = RLConfig()
+    scenes = generate_scenes(SyntheticConfig(), 20, 30, 0.1, 7, num_scenes)
+    keys = ground_truth_key_positions(scenes, rl_cfg.key_steps)
+    tracker = TrackerPredictor(TrackerConfig(), EnvConfig(), RewardConfig(), rl_cfg)
+    window = SubSceneVecEnv._select_boundary
+    seconds: dict[str, list[float]] = {"window": [], "every_segment": []}
+    outputs = {}
+    for _ in range(repeats):
+        for name, select in (("every_segment", _every_segment), ("window", window)):
+            SubSceneVecEnv._select_boundary = select
+            try:
+                started = time.perf_counter()
+                outputs[name] = tracker.rollout(scenes, keys)
+                seconds[name].append(time.perf_counter() - started)
+            finally:
+                SubSceneVecEnv._select_boundary = window
+    same = np.array_equal(outputs["window"].trajectories, outputs["every_segment"].trajectories) and np.array_equal(
+        outputs["window"].reward_terms, outputs["every_segment"].reward_terms
+    )
+    if not same:
+        raise AssertionError("the near-boundary window changed the rollout")
+    window_s, every_s = statistics.median(seconds["window"]), statistics.median(seconds["every_segment"])
+    return {
+        "scenes": num_scenes,
+        "repeats": repeats,
+        "window_scenes_per_s": num_scenes / window_s,
+        "every_segment_scenes_per_s": num_scenes / every_s,
+        "speedup": every_s / window_s,
+    }
+
+
 def run(quick: bool = False) -> dict:
     default, policy_cfg = default_profile()
     configure_threads(Config().num_threads)
@@ -282,6 +326,8 @@ def run(quick: bool = False) -> dict:
             "per_agent_agent_steps_per_s": per_agent,
             "speedup": batched / per_agent,
         }
+    results["rollout"] = evaluation_rollout(*((50, 1) if quick else (250, 3)))
+    results["rollout_speedup_vs_every_segment"] = results["rollout"]["speedup"]
     ppo_repeats = 1 if quick else 3
     reference = eager_fp32(rl_cfg, policy_cfg)
     variants = {"eager_fp32": reference, "batched": (rl_cfg, policy_cfg)}

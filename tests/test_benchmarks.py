@@ -39,6 +39,8 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
     assert "| PPO end to end vs the same PPO with the eager fp32 update |" in report
     assert "naive 730" not in report and results["rl"]["ppo_config"]["update"] == "lean"
     assert results["rl"]["ppo_eager_fp32"]["agent_steps_per_s"] > 0
+    rollout = results["rl"]["rollout"]  # the bench itself checks that both rollouts are identical
+    assert rollout["window_scenes_per_s"] > 0 and rollout["every_segment_scenes_per_s"] > 0
     assert "## Scaling" in report and f"![scaling]({SCALING_FIGURE})" in report
     assert "## `python -m hybrid.train` by stage" in report and "## Argoverse 2 at scale" in report
     av2 = results["av2"]
