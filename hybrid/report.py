@@ -737,29 +737,30 @@ def bar_chart(table: TableData, column: str, path: Path) -> None:
     plt.close(fig)
 
 
-ROW_COLORS = {"vanilla": "#4c72b0", "vanilla_kin": "#55a868", "transformer": "#c44e52", "transformer_kin": "#8172b2"}
-
-
 def curve_figure(curves: dict[str, list[np.ndarray]], path: Path, ylabel: str, title: str, target=None) -> None:
+    """One colour per row (every seed's curve), solid where the row drives the kinematic model; the legend sits
+    right of the axes so that it hides no curve, and each target line is labelled at the left edge."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    for row, row_curves in sorted(curves.items()):
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    colors = plt.get_cmap("tab10").colors
+    for index, (row, row_curves) in enumerate(sorted(curves.items())):
         for i, curve in enumerate(row_curves):
             ax.plot(
                 curve[:, 0],
                 curve[:, 1],
-                color=ROW_COLORS.get(row, "grey"),
+                color=colors[index % len(colors)],
                 alpha=0.8,
-                linestyle="-" if row.endswith("_kin") else "--",
+                linestyle="-" if "_kin" in row else "--",
                 label=row if i == 0 else None,
             )
+    left = ax.get_xlim()[0]
     for label, value in (target or {}).items():
         ax.axhline(value, color="black", linewidth=0.8, linestyle=":")
-        ax.annotate(label, (0, value), fontsize=7, va="bottom")
+        ax.annotate(label, (left, value), xytext=(4, 2), textcoords="offset points", fontsize=7, va="bottom")
     ax.set_xlabel("agent-steps trained")
     ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
@@ -939,7 +940,7 @@ def rl_figures(rl: TableData, verdicts: list[Verdict], figures: Path) -> list[Pa
     rewards = history_curves(rl, REWARD_CURVE_KEY)
     if rewards:
         path = figures / "rl_training_curves.png"
-        title = "RL reward curves (solid: kinematics); the two rewards differ, so not a speed comparison"
+        title = "RL reward curves (solid: kinematics)\nthe two rewards differ, so not a speed comparison"
         curve_figure(rewards, path, "mean episode reward", title)
         written.append(path)
     checkpoints = history_curves(rl, CHECKPOINT_KEY)
@@ -949,7 +950,7 @@ def rl_figures(rl: TableData, verdicts: list[Verdict], figures: Path) -> list[Pa
             if v.table == "rl_table" and v.target is not None:
                 targets[f"target {v.better} vs {v.worse}"] = v.target
         path = figures / "rl_steps_to_target.png"
-        title = "val minADE of checkpoints (fixed subset) against agent-steps; dotted: the common targets"
+        title = "val minADE of checkpoints (fixed subset) against agent-steps\ndotted: the common targets"
         curve_figure(checkpoints, path, "val minADE (checkpoint subset)", title, targets)
         written.append(path)
     return written
@@ -1020,6 +1021,7 @@ def main(argv: list[str] | None = None) -> None:
         write_metrics(args.metrics, out, uri, args.profile)
         return
     command = "python -m hybrid.report" + (f" --profile {args.profile}" if args.profile else "")
+    command += f" --tables {args.tables}" if args.tables else ""
     written = generate(args.out, uri, command, args.profile, args.results, only)
     print(f"wrote {len(written)} files into {args.out}/")
 

@@ -347,7 +347,8 @@ class SubSceneVecEnv(VecEnv):
 
     # --- observation and reward -----------------------------------------------------------------
 
-    def _observe(self) -> dict[str, np.ndarray]:
+    def observe(self) -> dict[str, np.ndarray]:
+        """The observation of every slot at the current step."""
         state, cfg = self.state, self.env_cfg
         goal_index = self.goal_of_step[min(self.t, self.horizon - 1)]
         goal = self.keys[:, goal_index]
@@ -402,7 +403,7 @@ class SubSceneVecEnv(VecEnv):
             self._rng = np.random.default_rng(self._seeds[0])
         self._reset_seeds()
         self._pack()
-        return self._observe()
+        return self.observe()
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions, np.float32).reshape(self.num_envs, 2)
@@ -415,10 +416,12 @@ class SubSceneVecEnv(VecEnv):
         base = self.tracker.act(self.state, self.tracked_path, self.t)
         return np.clip(base + self.action_cfg.residual_scale * actions, -1.0, 1.0)
 
-    def step_wait(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, list[dict[str, Any]]]:
+    def advance(self, actions: np.ndarray) -> np.ndarray:
+        """One step of every slot, without the VecEnv's observation, infos and auto-reset: the rewards [S].
+        Evaluation rollouts call it (and `observe` while steps remain); `step` is it plus that bookkeeping."""
         if self.t % BOUNDARY_WINDOW_STEPS == 0:
             self._select_boundary()
-        self.state = vehicle.step(self.state, self.vehicle_action(self._actions), self.env_cfg, self.dt)
+        self.state = vehicle.step(self.state, self.vehicle_action(actions), self.env_cfg, self.dt)
         self.t += 1
         terms = self._reward_terms()
         own = rewards.total_reward(terms[:, 0], terms[:, 1], terms[:, 2], self.reward_cfg)
@@ -426,16 +429,20 @@ class SubSceneVecEnv(VecEnv):
         self.last_positions, self.last_velocities, self.last_terms = self.state.position, self.state.velocity, terms
         self.episode_terms += terms
         self.episode_return += reward
-        goal, smooth, collision = terms.T.tolist()
+        return reward
+
+    def step_wait(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        reward = self.advance(self._actions)
+        goal, smooth, collision = self.last_terms.T.tolist()
         infos = [{"goal": g, "smooth": s, "collision": c} for g, s, c in zip(goal, smooth, collision, strict=True)]
         done = self.t >= self.horizon
         if done:
             self._finish_episode(infos)
-        return self._observe(), reward, np.full(self.num_envs, done), infos
+        return self.observe(), reward, np.full(self.num_envs, done), infos
 
     def _finish_episode(self, infos: list[dict[str, Any]]) -> None:
         """Attach the terminal observation and Monitor-style episode stats, then auto-reset every slot."""
-        terminal = self._observe()
+        terminal = self.observe()
         elapsed = time.perf_counter() - self.episode_start
         sums = self.episode_terms.T.tolist()
         for slot, info in enumerate(infos):

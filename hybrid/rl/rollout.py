@@ -214,7 +214,9 @@ def simulate(
         group[rows, mode] = next_group + env.slot_group
         next_group += env.num_groups
         for step in range(horizon):
-            observation, _, _, _ = env.step(act(env, observation))
+            env.advance(act(env, observation))
+            if step + 1 < horizon:  # no observation, infos or auto-reset after the last step: nothing reads them
+                observation = env.observe()
             positions[rows, mode, step] = env.last_positions
             terms[rows, mode, step] = env.last_terms
             bar.update()

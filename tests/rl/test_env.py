@@ -51,6 +51,25 @@ def test_vec_env_contract_reset_step_and_auto_reset():
     assert env.render_mode is None and env.get_attr("render_mode") == [None] * 12
 
 
+def test_advance_then_observe_is_step_without_the_bookkeeping():
+    """What evaluation rollouts call (`advance`, then `observe` while steps remain) gives `step`'s rewards,
+    states and observations; after the last step nothing is reset."""
+    stepped, advanced = _env([road_scene()]), _env([road_scene()])
+    stepped.reset(), advanced.reset()
+    rng = np.random.default_rng(1)
+    horizon = max(RL.key_steps)
+    for step in range(1, horizon + 1):
+        actions = rng.uniform(-1, 1, (stepped.num_envs, 2)).astype(np.float32)
+        observation, reward, _, _ = stepped.step(actions)
+        np.testing.assert_array_equal(advanced.advance(actions), reward)
+        np.testing.assert_array_equal(advanced.last_positions, stepped.last_positions)
+        np.testing.assert_array_equal(advanced.last_terms, stepped.last_terms)
+        if step < horizon:
+            for key, value in advanced.observe().items():
+                np.testing.assert_array_equal(value, observation[key])
+    assert advanced.t == horizon and stepped.t == 0  # `step` auto-reset, `advance` did not
+
+
 def test_seeded_packing_is_reproducible_and_fills_every_slot():
     first, second = _env([road_scene()], 10, True, seed=7), _env([road_scene()], 10, True, seed=7)
     np.testing.assert_array_equal(first.reset()["motion"], second.reset()["motion"])
