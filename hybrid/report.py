@@ -624,7 +624,8 @@ def paired_claim(table: TableData, claim: dict) -> Verdict:
     verdict.verdict = effect.verdict
     verdict.effect, verdict.ci_low, verdict.ci_high = effect.effect, effect.ci_low, effect.ci_high
     verdict.n_seeds, verdict.n_scenes, verdict.mde = effect.n_seeds, effect.n_scenes, effect.mde
-    verdict.evidence = f"{verdict.better} {means[0]:.3f} vs {verdict.worse} {means[1]:.3f}"
+    digits = decimals(*means)
+    verdict.evidence = f"{verdict.better} {means[0]:.{digits}f} vs {verdict.worse} {means[1]:.{digits}f}"
     return verdict
 
 
@@ -793,6 +794,13 @@ def fmt(x: float | None, digits: int = 3) -> str:
     return "—" if x is None or not math.isfinite(x) else f"{x:+.{digits}f}"
 
 
+def decimals(*values: float | None) -> int:
+    """Decimals that show two significant digits of the largest of `values`, at least 3: a collision rate of
+    0.002 and its interval would otherwise all print as 0.000."""
+    scale = max((abs(v) for v in values if v is not None and math.isfinite(v)), default=0.0)
+    return 3 if scale == 0.0 else max(3, 1 - math.floor(math.log10(scale)))
+
+
 def claims_markdown(verdicts: list[Verdict], tables: dict[str, TableData]) -> str:
     lines = [
         "# The paper's claims, tested",
@@ -801,9 +809,14 @@ def claims_markdown(verdicts: list[Verdict], tables: dict[str, TableData]) -> st
         "|---|---|---|---|---|---|---|---|",
     ]
     for v in verdicts:
-        interval = f"{fmt(v.effect)} [{fmt(v.ci_low)}, {fmt(v.ci_high)}]" if v.effect is not None else "—"
+        digits = decimals(v.effect, v.ci_low, v.ci_high, v.mde)
+        interval = (
+            f"{fmt(v.effect, digits)} [{fmt(v.ci_low, digits)}, {fmt(v.ci_high, digits)}]"
+            if v.effect is not None
+            else "—"
+        )
         note = "; ".join(x for x in (v.evidence, v.reason) if x)
-        mde = "—" if v.mde is None else f"{v.mde:.3f}"
+        mde = "—" if v.mde is None else f"{v.mde:.{digits}f}"
         scenes = "—" if v.n_scenes is None else str(v.n_scenes)
         lines.append(
             f"| {v.claim} | **{v.verdict}** | {v.metric} | {interval} | {mde} | {v.n_seeds} | {scenes} | {note} |"

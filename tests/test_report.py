@@ -333,3 +333,10 @@ def test_a_delta_only_on_the_papers_dataset_and_split_and_a_test_block_when_test
         assert "minADE (paper, AV1 test)" in val and "Δ" not in val  # val against the paper's test: never a Δ
         assert ("| +0.300 |" in test) == has_delta and ("Δ" in test.split("Cells are")[0]) == has_delta
         assert ("no difference (Δ) is computed" in text) != has_delta
+
+
+def test_claim_cells_keep_two_significant_digits_of_small_rates():
+    """A collision-rate claim (effects near 0.0003) prints its digits instead of +0.000 [-0.000, +0.000]."""
+    assert report.decimals(0.8, -0.2) == 3 and report.decimals(None, float("nan")) == 3
+    assert report.decimals(0.00023, -0.00042, 0.00032) == 5 and report.decimals(0.0023) == 4
+    assert report.fmt(-0.00023, report.decimals(-0.00023, -0.00042)) == "-0.00023"
