@@ -75,14 +75,11 @@ def targets(results: dict) -> list[tuple[str, float, str, bool]]:
                 rl["ppo_speedup_vs_per_agent"] >= 3,
             )
         )
-        rows.append(
-            (
-                "PPO end to end vs the same PPO with the eager fp32 update",
-                rl["ppo_speedup_vs_eager_fp32"],
-                "≥ 2.5×",
-                rl["ppo_speedup_vs_eager_fp32"] >= 2.5,
+        if "ppo_speedup_vs_eager_fp32" in rl:  # a suite carried over from a report older than the figure lacks it
+            speedup = rl["ppo_speedup_vs_eager_fp32"]
+            rows.append(
+                ("PPO end to end vs the same PPO with the eager fp32 update", speedup, "≥ 2.5×", speedup >= 2.5)
             )
-        )
     pipeline = results.get("pipeline", {})
     if pipeline.get("found"):
         minutes = pipeline["total_seconds"] / 60

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from benchmarks.__main__ import SCALING_FIGURE, main
+from benchmarks.__main__ import SCALING_FIGURE, main, targets
 from benchmarks.bench_av2 import QUICK_COUNT
 from benchmarks.bench_rl import DT, PerAgentEnv
 from hybrid.rl.config import EnvConfig, RewardConfig, RLConfig
@@ -65,6 +65,19 @@ def test_only_reruns_its_suites_and_keeps_the_others_from_the_report(tmp_path, m
     assert "| synthetic scenes/s, 1 core | 250 | ≥ 200 | yes |" in report
     note = "Measured on this date: pipeline. Carried over unchanged from earlier reports: synthetic from 2026-01-02."
     assert note in report
+
+
+def test_a_suite_carried_over_from_an_older_report_lacks_newer_figures_without_failing():
+    """`--only dl` over a report whose rl block predates `ppo_speedup_vs_eager_fp32` (and dl over one whose dl
+    block predates `speedup_vs_eager_fp32`) lists the figures the blocks hold and skips the rest."""
+    dl = {"loader_over_training": 14.2, "train_speedup_over_naive": 3.6}
+    dl["model"] = {"train_gflops_per_s": 1.0, "matmul_fp32_gflops_per_s": 4.0}
+    rl = {"env_256_slots": {"speedup": 72.6}, "ppo_speedup_vs_per_agent": 1.55}
+    figures = {name for name, *_ in targets({"dl": dl, "rl": rl})}
+    assert "PPO end to end vs per-agent env" in figures and len(figures) == 5
+    assert not any("eager fp32" in name for name in figures)
+    rl["ppo_speedup_vs_eager_fp32"], dl["speedup_vs_eager_fp32"] = 1.3, 1.1
+    assert sum("eager fp32" in name for name, *_ in targets({"dl": dl, "rl": rl})) == 2
 
 
 @pytest.mark.parametrize("goal_form", ["interpolated", "key"])
