@@ -34,10 +34,10 @@ from hybrid.data.features import Batch, collate, featurise
 from hybrid.data.synthetic.generate import generate_scenes
 from hybrid.dl.attention import TypedAttention
 from hybrid.dl.config import ModelConfig, TrainerConfig
+from hybrid.dl.inputs import loader_kwargs
 from hybrid.dl.losses import trajectory_loss
 from hybrid.dl.model import HeteroGraphTransformer
 from hybrid.dl.module import decay_groups
-from hybrid.dl.train import loader_kwargs
 from hybrid.runtime import configure_threads
 
 BATCH_SIZE = 32

@@ -8,11 +8,11 @@ from dataclasses import dataclass, field
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
+from hybrid.core.validation import check_choice, check_range
 from hybrid.data.config import DataConfig
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.eval.config import EvalConfig
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
-from hybrid.validation import check_choice, check_range
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
 ROWS = (

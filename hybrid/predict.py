@@ -23,19 +23,19 @@ from mlflow.exceptions import MlflowException
 from omegaconf import DictConfig, OmegaConf
 
 from hybrid.config import Config, register_configs, to_config
+from hybrid.core.errors import UserError, exit_on_user_error
+from hybrid.core.prediction import Prediction
+from hybrid.core.validation import ConfigError
 from hybrid.data.scene import Scene
 from hybrid.data.sources import load_prediction_scenes
 from hybrid.dl.predictor import DLPredictor
-from hybrid.errors import UserError, exit_on_user_error
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
-from hybrid.eval.prediction import Prediction
 from hybrid.eval.submission import check_leaderboard, write_leaderboard_file
 from hybrid.rl.rollout import RLPredictor
 from hybrid.runtime import configure_threads
 from hybrid.stages import dl_output_dir, rl_output_dir
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import Tracker, run_name, tracking_uri
-from hybrid.validation import ConfigError
 
 register_configs()
 

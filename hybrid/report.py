@@ -29,9 +29,9 @@ import pandas as pd
 import yaml
 from mlflow.tracking import MlflowClient
 
-from hybrid.errors import UserError, exit_on_user_error
+from hybrid.core.errors import UserError, exit_on_user_error
+from hybrid.core.files import atomic_write
 from hybrid.eval.evaluate import MEAN_NAMES, WEIGHT_PREFIX, agent_columns, scene_columns
-from hybrid.files import atomic_write
 from hybrid.tracking.runs import RECORDING_ARTIFACT, open_client, sqlite_path, tracking_uri
 
 ABLATIONS_DIR = Path(__file__).resolve().parents[1] / "ablations"

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import torch
 
-from hybrid.validation import check_range
+from hybrid.core.validation import check_range
 
 
 def configure_threads(num_threads: int) -> int:

@@ -17,22 +17,22 @@ from pathlib import Path
 import numpy as np
 
 from hybrid.config import Config
-from hybrid.data.prepare import card_files, ensure_card
+from hybrid.core.errors import UserError
+from hybrid.core.files import atomic_write, file_lock
+from hybrid.core.hashing import code_hash, config_hash
+from hybrid.core.prediction import KeyPositions, Prediction
+from hybrid.core.validation import ConfigError
+from hybrid.data.describe import card_files, ensure_card
 from hybrid.data.scene import Scene
 from hybrid.data.sources import LoadedData, load_splits
-from hybrid.errors import UserError
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor, SplinePredictor
 from hybrid.eval.evaluate import evaluate, evaluate_scenes
 from hybrid.eval.figures import draw_dl_vs_hybrid
 from hybrid.eval.metrics import goal_reach_rate
-from hybrid.eval.prediction import KeyPositions, Prediction
-from hybrid.files import atomic_write, file_lock
-from hybrid.hashing import code_hash, config_hash
 from hybrid.rl.config import EnvConfig
 from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state, run_name
-from hybrid.validation import ConfigError
 
 log = logging.getLogger(__name__)
 

@@ -11,8 +11,8 @@ from rich.console import Console
 from rich.table import Table
 
 from hybrid.config import Config, register_configs, to_config
-from hybrid.console import quiet_console
-from hybrid.errors import exit_on_user_error
+from hybrid.core.console import quiet_console
+from hybrid.core.errors import exit_on_user_error
 from hybrid.runtime import configure_threads
 from hybrid.stages import Results, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybrid import hashing
 from hybrid.config import Config
+from hybrid.core import hashing
 from hybrid.data.config import DataConfig
 from hybrid.data.sources import load_splits
 from hybrid.stages import dl_output_dir, rl_output_dir

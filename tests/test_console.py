@@ -10,8 +10,8 @@ import warnings
 
 import pytest
 
-from hybrid import console
-from hybrid.console import PROGRESS_ENV, progress, quiet_console
+from hybrid.core import console
+from hybrid.core.console import PROGRESS_ENV, progress, quiet_console
 
 
 class _Collect(logging.Handler):

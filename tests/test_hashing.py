@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from hybrid.core.hashing import FileDigests, config_hash, import_closure
 from hybrid.data.config import DataConfig
-from hybrid.hashing import FileDigests, config_hash, import_closure
 from hybrid.stages import DL_STAGE_MODULES, RL_STAGE_MODULES
 from tests.cli import REPO, TINY, train_env
 
@@ -32,14 +32,16 @@ def test_config_hash_is_stable_and_sensitive():
 def test_closures_hold_what_each_stage_imports_and_nothing_else():
     dl, rl = set(import_closure(*DL_STAGE_MODULES)), set(import_closure(*RL_STAGE_MODULES))
     # the files a hand-written list missed: Scene, the prediction targets, the geometry helpers
-    assert {"hybrid.data.scene", "hybrid.eval.prediction", "hybrid.data.features", "hybrid.dl.losses"} <= dl
+    assert {"hybrid.data.scene", "hybrid.core.prediction", "hybrid.data.features", "hybrid.dl.losses"} <= dl
     assert {"hybrid.data.scene", "hybrid.data.geometry", "hybrid.rl.env", "hybrid.rl.policy"} <= rl
     assert {"hybrid", "hybrid.dl", "hybrid.data"} <= dl  # packages run their __init__ on import
     assert not any(name.startswith("hybrid.rl") for name in dl)
     assert not any(name.startswith("hybrid.dl") for name in rl)
     assert not {"hybrid.stages", "hybrid.tracking.runs", "hybrid.train"} & (dl | rl)
     # the progress bars and log filters they import shape the terminal only, not an output
-    assert "hybrid.rl.progress" in rl and "hybrid.console" not in dl | rl | set(import_closure("hybrid.data.sources"))
+    assert "hybrid.rl.progress" in rl and "hybrid.core.console" not in dl | rl | set(
+        import_closure("hybrid.data.sources")
+    )
     # relative imports and function-level imports count as well
     assert "hybrid.data.argoverse2" in import_closure("hybrid.data.sources")
 

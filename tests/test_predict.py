@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from hybrid.config import Config, StageConfig
+from hybrid.core.validation import ConfigError
 from hybrid.data.argoverse1 import load_av1_csv
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.dl.module import TrajectoryModule
@@ -17,7 +18,6 @@ from hybrid.eval.submission import write_leaderboard_file
 from hybrid.predict import TrainedStage, predict, predictor_row, train_command
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
 from hybrid.rl.rollout import RLPredictor
-from hybrid.validation import ConfigError
 from tests.av1_files import write_test_obs
 
 

@@ -22,9 +22,9 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from hybrid.core.validation import check_range
 from hybrid.data.errors import DataError
 from hybrid.data.scene import MAX_COORDINATE, Agents, AgentType, Lanes, Scene
-from hybrid.validation import check_range
 
 AV1_NUM_OBSERVED = 20
 AV1_NUM_FUTURE = 30

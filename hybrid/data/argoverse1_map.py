@@ -36,10 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid.core.hashing import FileDigests
 from hybrid.data.errors import DataError
 from hybrid.data.geometry import NUM_LANE_POINTS, resample_polylines
 from hybrid.data.scene import NO_LANE, DrivableArea, Lanes, Scene, TurnDirection
-from hybrid.hashing import FileDigests
 
 HALF_LANE_WIDTH = 1.9  # m, half of argoverse-api's average lane width (centerline_to_polygon)
 TURN_DIRECTIONS = {"NONE": TurnDirection.STRAIGHT, "LEFT": TurnDirection.LEFT, "RIGHT": TurnDirection.RIGHT}

@@ -22,10 +22,10 @@ from av2.datasets.motion_forecasting.data_schema import ObjectType, TrackCategor
 from av2.datasets.motion_forecasting.scenario_serialization import load_argoverse_scenario_parquet
 from av2.map.map_api import ArgoverseStaticMap
 
+from hybrid.core.validation import check_range
 from hybrid.data.errors import DataError
 from hybrid.data.geometry import NUM_LANE_POINTS, resample_polylines
 from hybrid.data.scene import MAX_COORDINATE, NO_LANE, Agents, AgentType, DrivableArea, Lanes, Scene, TurnDirection
-from hybrid.validation import check_range
 
 AV2_NUM_OBSERVED = 50
 AV2_NUM_FUTURE = 60

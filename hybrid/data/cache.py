@@ -26,8 +26,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from hybrid import __version__
+from hybrid.core.files import atomic_write
 from hybrid.data.scene import Scene
-from hybrid.files import atomic_write
 
 CACHE_FORMAT_VERSION = 1  # bump when the shard layout changes (the Scene model is in the code hash)
 SHARD_SIZE = 1000  # scenes per shard at most

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hybrid.validation import ConfigError, check_choice, check_range
+from hybrid.core.validation import ConfigError, check_choice, check_range
 
 SYNTHETIC_FAMILIES = ("straight", "curved", "intersection", "t_junction", "merge")
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import tempfile
 from collections import defaultdict
@@ -15,25 +16,27 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid.data.geometry import project_to_polylines
-from hybrid.data.scene import NO_LANE, Lanes, Scene, TrafficLight
+from hybrid.data.config import SyntheticConfig
+from hybrid.data.modality import focal_route_count, is_interactive
+from hybrid.data.scene import NO_LANE, Scene, TrafficLight
+from hybrid.data.sources import LoadedData
+from hybrid.data.synthetic.generate import generate_scenes
 
 PERCENTILES = (5, 25, 50, 75, 95)
+log = logging.getLogger(__name__)
 
 
 def describe(scenes: list[Scene]) -> dict:
     """Per family (`scene.city`) and overall: counts, agents, speed and curvature, multi-modality, interaction."""
-    from hybrid.data.synthetic.generate import is_interactive
-
     groups: dict[str, list[Scene]] = defaultdict(list)
     for scene in scenes:
         groups[scene.city].append(scene)
-    card = {family: _summary(group, is_interactive) for family, group in sorted(groups.items())}
-    card["all"] = _summary(scenes, is_interactive)
+    card = {family: _summary(group) for family, group in sorted(groups.items())}
+    card["all"] = _summary(scenes)
     return card
 
 
-def _summary(scenes: list[Scene], is_interactive) -> dict:
+def _summary(scenes: list[Scene]) -> dict:
     agents = np.array([len(s.agents) for s in scenes])
     speeds, curvatures = [], []
     for scene in scenes:
@@ -67,84 +70,6 @@ def _path_curvature(scene: Scene) -> np.ndarray:
     step = np.linalg.norm(np.diff(agents.position, axis=1), axis=-1)
     moving = both & (step > 0.3)
     return turn[moving] / step[moving]
-
-
-def lane_change_targets(lanes: Lanes) -> np.ndarray:
-    """[L, 2] the (left, right) neighbour an agent on each lane can change into, or NO_LANE.
-
-    A change counts only where the neighbour runs alongside until the road leaves the map: the
-    lane, its neighbour and at least one chain of successors to the map's edge keep a neighbour
-    on that side and never enter a junction. This is the simulator's own rule (a lane change is
-    only made where the shifted route exists to its end), so approaches to a junction, lane drops
-    and on-ramps offer no lane change; on real maps it counts through roads only (conservative).
-    """
-    count = len(lanes)
-    targets = np.full((count, 2), NO_LANE, np.int64)
-    if count == 0:
-        return targets
-    successors = lanes.successors.astype(np.int64)
-    has_successor = (successors != NO_LANE).any(1)
-    safe_successors = np.where(successors == NO_LANE, count, successors)  # `count`: a lane that never persists
-    open_lane = np.append(~lanes.is_intersection, False)
-    for side, neighbour in enumerate((lanes.left_neighbor, lanes.right_neighbor)):
-        neighbour = np.append(neighbour.astype(np.int64), NO_LANE)
-        alongside = (neighbour[:count] != NO_LANE) & open_lane[:count] & open_lane[neighbour[:count]]
-        persists = alongside & ~has_successor  # fixed point over successor chains, longest chain first
-        for _ in range(count):
-            grown = alongside & (~has_successor | np.append(persists, False)[safe_successors].any(1))
-            if np.array_equal(grown, persists):
-                break
-            persists = grown
-        targets[:, side] = np.where(persists, neighbour[:count], NO_LANE)
-    return targets
-
-
-def focal_route_count(scene: Scene, lane_changes: bool = True) -> int:
-    """Distinct routes the focal agent can take within its true future travel distance.
-
-    A route is a lane sequence through the lane graph (one per successor at every branch) plus,
-    with `lane_changes`, at most one change into a neighbour from `lane_change_targets`, made on a
-    lane that the agent enters with at least `MIN_LANE_CHANGE_DISTANCE` of travel left. The
-    multi-modal share of the card counts both; its branch share counts lane-graph branches only.
-    Map-free scenes: 1.
-    """
-    if not scene.has_map:
-        return 1
-    agents, lanes = scene.agents, scene.lanes
-    focal = int(np.flatnonzero(agents.focal)[0])
-    now = scene.current_step
-    position, heading = agents.position[focal, now], agents.heading[focal, now]
-    future = agents.position[focal, now:][agents.valid[focal, now:]]
-    budget = float(np.linalg.norm(np.diff(future, axis=0), axis=-1).sum())
-    center = lanes.centerline.astype(np.float64)
-    distance, projected, tangent = project_to_polylines(position[None].astype(np.float64), center)
-    aligned = np.abs(np.angle(np.exp(1j * (tangent[0] - heading)))) < np.pi / 4
-    lane = int(np.argmin(np.where(aligned, distance[0], np.inf)))
-    lengths = np.linalg.norm(np.diff(center, axis=1), axis=-1)
-    driven = np.linalg.norm(center[lane] - projected[0, lane], axis=-1).argmin()  # nearest point on the lane
-    remaining = float(lengths[lane, driven:].sum())
-    graph = _LaneGraph(lanes.successors, lengths.sum(1), lane_change_targets(lanes))
-    return graph.count(lane, budget, remaining, may_change=lane_changes)
-
-
-MIN_LANE_CHANGE_DISTANCE = 15.0  # metres of travel a one-lane change needs (heading change under ~13°)
-
-
-class _LaneGraph:
-    def __init__(self, successors: np.ndarray, lengths: np.ndarray, changes: np.ndarray) -> None:
-        self.successors = [[int(s) for s in row if s != NO_LANE] for row in successors]
-        self.lengths = lengths
-        self.changes = [[int(n) for n in row if n != NO_LANE] for row in changes]
-
-    def count(self, lane: int, to_travel: float, lane_left: float, may_change: bool) -> int:
-        """Routes from a point `lane_left` metres before the end of `lane` with `to_travel` metres to go."""
-        routes = 0
-        if may_change and to_travel >= MIN_LANE_CHANGE_DISTANCE:
-            routes += sum(self.count(n, to_travel, lane_left, may_change=False) for n in self.changes[lane])
-        beyond = to_travel - lane_left
-        if beyond <= 0 or not self.successors[lane]:
-            return routes + 1
-        return routes + sum(self.count(n, beyond, float(self.lengths[n]), may_change) for n in self.successors[lane])
 
 
 PANEL_CONTEXT_M = 80.0  # lane length shown on each side of a branch or merge node
@@ -331,10 +256,27 @@ def write_card(scenes: list[Scene], out: Path) -> dict:
     return card
 
 
-def main(argv: list[str] | None = None) -> None:
-    from hybrid.data.config import SyntheticConfig
-    from hybrid.data.synthetic.generate import generate_scenes
+def ensure_card(loaded: LoadedData) -> dict:
+    """The card of the training split, written once per cache.
 
+    The card keeps every scene it describes, so a split beyond the cache's memory budget is described by its
+    leading shards within the budget: a random sample, since the files are shuffled before they are sharded.
+    """
+    path = loaded.cache_dir / "card.json"
+    if all((loaded.cache_dir / name).exists() for name in CARD_FILES):
+        return json.loads(path.read_text())
+    split = loaded.splits["train"] or loaded.splits["val"]
+    scenes = split.leading_within_budget()
+    if len(scenes) < len(split):
+        log.info("dataset card: the first %d of %d scenes (the cache's memory budget)", len(scenes), len(split))
+    return write_card(scenes, loaded.cache_dir)
+
+
+def card_files(loaded: LoadedData) -> list[Path]:
+    return [loaded.cache_dir / name for name in CARD_FILES if (loaded.cache_dir / name).exists()]
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--count", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)

@@ -6,7 +6,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hybrid.errors import UserError
+from hybrid.core.errors import UserError
 
 
 class DataError(UserError, ValueError):

@@ -15,8 +15,8 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 import torch
 
-from hybrid.data.scene import AgentType, Scene, TrafficLight, TurnDirection
-from hybrid.eval.prediction import prediction_targets
+from hybrid.core.geometry import to_frame
+from hybrid.data.scene import AgentType, Scene, TrafficLight, TurnDirection, prediction_targets
 
 EDGE_FEATURES = 4  # relative x, y in the centre frame, cos and sin of the relative heading
 LANE_ATTRIBUTES = 1 + len(TurnDirection) + len(TrafficLight)  # intersection, turn one-hot, light one-hot
@@ -51,12 +51,6 @@ class SceneFeatures:
         return int(self.agent_index.shape[0])
 
 
-def _rotations(heading: np.ndarray) -> np.ndarray:
-    """World → frame rotation matrices `[A, 2, 2]` for frames with the given headings."""
-    cos, sin = np.cos(heading), np.sin(heading)
-    return np.stack([np.stack([cos, sin], -1), np.stack([-sin, cos], -1)], -2)
-
-
 def _nearest(distance: np.ndarray, radius: float, cap: int) -> tuple[np.ndarray, np.ndarray]:
     """Per row, the column indices of the `cap` nearest entries within `radius`, and their mask.
 
@@ -89,21 +83,21 @@ def featurise(
     valid = agents.valid[targets]
     origin = position[:, now]
     heading = agents.heading[targets, now].astype(np.float64)
-    rotation = _rotations(heading)
+    cos, sin = np.cos(heading), np.sin(heading)
 
-    displacement = np.einsum("aij,atj->ati", rotation, position[:, 1:num_observed] - position[:, : num_observed - 1])
+    displacement = to_frame(position[:, 1:num_observed] - position[:, : num_observed - 1], cos, sin)
     history_valid = np.zeros((len(targets), num_observed), bool)
     history_valid[:, 1:] = valid[:, 1:num_observed] & valid[:, : num_observed - 1]
     history = np.zeros((len(targets), num_observed, 2))
     history[:, 1:] = displacement
     history[~history_valid] = 0.0
     future_valid = valid[:, num_observed:]
-    future = np.einsum("aij,atj->ati", rotation, position[:, num_observed:] - origin[:, None])
+    future = to_frame(position[:, num_observed:] - origin[:, None], cos, sin)
     future[~future_valid] = 0.0
 
     # pose of every agent j in the frame of every agent i: shared by the local and global graphs
     offset = origin[None, :, :] - origin[:, None, :]  # [i, j, 2]
-    relative = np.einsum("iab,ijb->ija", rotation, offset)
+    relative = to_frame(offset, cos, sin)
     global_edge = _pose_features(relative, heading[None, :] - heading[:, None])
     distance = np.linalg.norm(offset, axis=-1)
     np.fill_diagonal(distance, np.inf)  # a centre is not its own neighbour
@@ -113,7 +107,7 @@ def featurise(
     neighbors = np.where(neighbor_valid, neighbors, -1)
 
     lane_vector, lane_edge, lane_attr, lane_valid = _lane_features(
-        scene, origin, heading, rotation, local_radius, max_lane_neighbors
+        scene, origin, cos, sin, local_radius, max_lane_neighbors
     )
     return SceneFeatures(
         scene_id=scene.scene_id,
@@ -139,8 +133,8 @@ def featurise(
 def _lane_features(
     scene: Scene,
     origin: np.ndarray,
-    heading: np.ndarray,
-    rotation: np.ndarray,
+    cos: np.ndarray,
+    sin: np.ndarray,
     local_radius: float,
     max_lane_neighbors: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -163,8 +157,8 @@ def _lane_features(
 
     offset = midpoint[None, :, :] - origin[:, None, :]  # [A, S, 2]
     index, valid = _nearest(np.linalg.norm(offset, axis=-1), local_radius, max_lane_neighbors)
-    relative = np.einsum("aij,akj->aki", rotation, np.take_along_axis(offset, index[..., None], axis=1))
-    segment_vector = np.einsum("aij,akj->aki", rotation, vector[index])
+    relative = to_frame(np.take_along_axis(offset, index[..., None], axis=1), cos, sin)
+    segment_vector = to_frame(vector[index], cos, sin)
     direction = np.arctan2(segment_vector[..., 1], segment_vector[..., 0])
     edge = _pose_features(relative, direction)
     attr = segment_attributes[index]

@@ -8,7 +8,6 @@ describes; every run then logs it to MLflow. Split sizes and the card's headline
 from __future__ import annotations
 
 import json
-import logging
 import os
 import tempfile
 from pathlib import Path
@@ -17,33 +16,12 @@ import hydra
 from omegaconf import DictConfig
 
 from hybrid.config import register_configs, to_config
-from hybrid.data.describe import CARD_FILES, write_card
+from hybrid.core.errors import exit_on_user_error
+from hybrid.data.describe import ensure_card
 from hybrid.data.sources import LoadedData, load_splits
-from hybrid.errors import exit_on_user_error
 from hybrid.runtime import configure_threads
 
 register_configs()
-log = logging.getLogger(__name__)
-
-
-def ensure_card(loaded: LoadedData) -> dict:
-    """The card of the training split, written once per cache.
-
-    The card keeps every scene it describes, so a split beyond the cache's memory budget is described by its
-    leading shards within the budget: a random sample, since the files are shuffled before they are sharded.
-    """
-    path = loaded.cache_dir / "card.json"
-    if all((loaded.cache_dir / name).exists() for name in CARD_FILES):
-        return json.loads(path.read_text())
-    split = loaded.splits["train"] or loaded.splits["val"]
-    scenes = split.leading_within_budget()
-    if len(scenes) < len(split):
-        log.info("dataset card: the first %d of %d scenes (the cache's memory budget)", len(scenes), len(split))
-    return write_card(scenes, loaded.cache_dir)
-
-
-def card_files(loaded: LoadedData) -> list[Path]:
-    return [loaded.cache_dir / name for name in CARD_FILES if (loaded.cache_dir / name).exists()]
 
 
 def data_metrics(loaded: LoadedData, card: dict) -> dict[str, float]:

@@ -157,3 +157,8 @@ class Scene:
     def current_step(self) -> int:
         """Index of the last observed step: the agent-centric frames are anchored here."""
         return self.num_observed - 1
+
+
+def prediction_targets(scene: Scene) -> np.ndarray:
+    """Indices of the agents every predictor must predict: those observed at the current step."""
+    return np.flatnonzero(scene.agents.valid[:, scene.current_step])

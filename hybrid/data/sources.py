@@ -29,16 +29,16 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid.console import progress as console_progress
+from hybrid.core.console import progress as console_progress
+from hybrid.core.files import file_lock
+from hybrid.core.hashing import FileDigests, code_hash, config_hash
+from hybrid.core.validation import ConfigError
 from hybrid.data.argoverse1 import AV1_DT, load_av1_csv
 from hybrid.data.argoverse1_map import add_av1_map, map_fingerprint
 from hybrid.data.cache import CACHE_FORMAT_VERSION, CacheWriter, SceneShards, read_cache, read_manifest
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError, SkipReport
 from hybrid.data.scene import Scene
-from hybrid.files import file_lock
-from hybrid.hashing import FileDigests, code_hash, config_hash
-from hybrid.validation import ConfigError
 
 SPLITS = ("train", "val", "test")
 # folder names of the splits in the released datasets (AV1: train, val, test_obs; AV2: train, val, test)

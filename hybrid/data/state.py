@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid.core.prediction import rows_by_scene
 from hybrid.data.scene import Scene
 
 VELOCITY_WINDOW = 5  # observed steps the current velocity is fitted over
@@ -74,3 +75,53 @@ def start_states(scene: Scene, agents: np.ndarray, window: int = VELOCITY_WINDOW
     moving = np.linalg.norm(velocity, axis=-1) >= MIN_DIRECTION_SPEED
     heading = np.where(moving, np.arctan2(velocity[:, 1], velocity[:, 0]), tracked)
     return StartState(scene.agents.position[agents, now].astype(np.float64), velocity, heading, time)
+
+
+@dataclass(frozen=True)
+class AgentStates:
+    """The current state of N agents drawn from a list of scenes, one row per agent."""
+
+    scene_index: np.ndarray  # [N] int64
+    agent_index: np.ndarray  # [N] int64
+    position: np.ndarray  # [N, 2], at the current step
+    velocity: np.ndarray  # [N, 2], least-squares fit over the last observed positions
+    direction: np.ndarray  # [N, 2] unit vector of motion
+    num_future: int
+    dt: float
+    velocity_time: np.ndarray  # [N] s before the current step (<= 0) that `velocity` refers to
+
+    @property
+    def speed(self) -> np.ndarray:
+        return np.linalg.norm(self.velocity, axis=-1)
+
+
+def agent_states(
+    scenes: list[Scene], scene_index: np.ndarray, agent_index: np.ndarray, velocity_window: int = VELOCITY_WINDOW
+) -> AgentStates:
+    """Current position, robust velocity and direction of motion of the given agents (rows of a prediction):
+    the shared estimate of `start_states`, which the RL env starts its vehicles from too."""
+    num_future, dt = _common_horizon(scenes)
+    rows = len(scene_index)
+    position, velocity, direction = np.zeros((rows, 2)), np.zeros((rows, 2)), np.zeros((rows, 2))
+    velocity_time = np.zeros(rows)
+    for s, scene_rows in enumerate(rows_by_scene(scene_index, len(scenes))):
+        state = start_states(scenes[s], agent_index[scene_rows], velocity_window)
+        position[scene_rows] = state.position
+        velocity[scene_rows] = state.velocity
+        direction[scene_rows] = np.stack([np.cos(state.heading), np.sin(state.heading)], axis=-1)
+        velocity_time[scene_rows] = state.time
+    return AgentStates(scene_index, agent_index, position, velocity, direction, num_future, dt, velocity_time)
+
+
+def _common_horizon(scenes: list[Scene]) -> tuple[int, float]:
+    """The one (num_future, dt) of a list of scenes: a Prediction has a single horizon."""
+    if not scenes:
+        raise ValueError("a predictor needs at least one scene")
+    first = scenes[0]
+    for scene in scenes:
+        if (scene.num_future, scene.dt) != (first.num_future, first.dt):
+            raise ValueError(
+                f"scene {scene.scene_id}: (num_future, dt) = {(scene.num_future, scene.dt)} differs from "
+                f"{(first.num_future, first.dt)} of scene {first.scene_id}"
+            )
+    return first.num_future, first.dt

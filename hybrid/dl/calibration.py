@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hybrid.core.prediction import rows_by_scene
 from hybrid.data.geometry import points_in_drivable_area, project_to_polylines
 from hybrid.data.scene import Scene
 
@@ -37,10 +38,7 @@ def calibrate_key_positions(
     calibrated = positions.copy()
     min_agreement = np.cos(np.deg2rad(heading_tolerance))
     moved = inside_raw = inside_calibrated = mapped = 0
-    order = np.argsort(scene_index, kind="stable")
-    bounds = np.searchsorted(scene_index[order], np.arange(len(scenes) + 1))
-    for s, scene in enumerate(scenes):
-        rows = order[bounds[s] : bounds[s + 1]]
+    for scene, rows in zip(scenes, rows_by_scene(scene_index, len(scenes)), strict=True):
         if rows.size == 0 or not scene.has_map:
             continue
         points = positions[rows].reshape(-1, 2).astype(np.float64)

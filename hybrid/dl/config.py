@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hybrid.validation import ConfigError, check_choice, check_range
+from hybrid.core.validation import ConfigError, check_choice, check_range
 
 HETEROGENEITY = ("none", "type_attr", "dir_attr_type_stack", "type_attr_dir_stack")
 WINNER_CRITERIA = ("endpoint", "ade")

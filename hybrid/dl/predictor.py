@@ -7,24 +7,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hybrid.console import progress
+from hybrid.core.console import progress
+from hybrid.core.geometry import to_world
+from hybrid.core.prediction import KeyPositions, Prediction
 from hybrid.data.dataset import make_loader
 from hybrid.data.scene import Scene
 from hybrid.dl.calibration import calibrate_key_positions
+from hybrid.dl.inputs import check_scenes, loader_kwargs
 from hybrid.dl.module import TrajectoryModule
-from hybrid.dl.train import check_scenes, loader_kwargs
-from hybrid.eval.prediction import KeyPositions, Prediction
 
 _MIN_STEP_FOR_HEADING = 0.05  # m per step; slower modes take the agent's current heading instead
-
-
-def to_world(local: np.ndarray, origin: np.ndarray, heading: np.ndarray) -> np.ndarray:
-    """Agent-frame points `[N, ..., 2]` → world frame, given each agent's origin `[N, 2]` and heading `[N]`."""
-    cos, sin = np.cos(heading), np.sin(heading)
-    rotation = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # [N, 2, 2]
-    flat = local.reshape(local.shape[0], -1, 2).astype(np.float64)
-    world = np.einsum("nij,nmj->nmi", rotation, flat) + origin[:, None]
-    return world.reshape(local.shape)
 
 
 class DLPredictor:
@@ -60,7 +52,9 @@ class DLPredictor:
                 for name in ("origin", "heading", "scene_index", "agent_index"):
                     parts[name].append(getattr(batch, name).numpy())
         decoded = {name: np.concatenate(values) for name, values in parts.items()}
-        decoded["trajectories"] = to_world(decoded["location"], decoded["origin"], decoded["heading"])
+        cos, sin = np.cos(decoded["heading"]), np.sin(decoded["heading"])
+        local = decoded["location"].astype(np.float64)  # [N, K, F, 2] in each agent's frame
+        decoded["trajectories"] = to_world(local, cos, sin) + decoded["origin"][:, None, None]
         return decoded
 
     def predict(self, scenes: list[Scene]) -> Prediction:

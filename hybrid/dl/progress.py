@@ -8,7 +8,7 @@ from typing import Any
 import lightning as L
 from lightning.pytorch.callbacks.progress.tqdm_progress import Tqdm, TQDMProgressBar, convert_inf
 
-from hybrid.console import progress
+from hybrid.core.console import progress
 
 
 class LabelledProgressBar(TQDMProgressBar):

@@ -11,12 +11,13 @@ from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 from lightning.pytorch.strategies import DDPStrategy
 
+from hybrid.core.validation import ConfigError
 from hybrid.data.dataset import make_loader
 from hybrid.data.scene import Scene
 from hybrid.dl.config import ModelConfig, TrainerConfig
+from hybrid.dl.inputs import check_scenes, loader_kwargs
 from hybrid.dl.module import TrajectoryModule
 from hybrid.dl.progress import LabelledProgressBar
-from hybrid.validation import ConfigError
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
@@ -29,34 +30,9 @@ class AtomicCheckpointIO(TorchCheckpointIO):
         os.replace(temporary, path)
 
 
-def check_scenes(scenes: list[Scene], model_cfg: ModelConfig, split: str) -> None:
-    """Every scene must match the horizon the model is built for; fail naming the scene and field."""
-    if not scenes:
-        raise ConfigError(f"config key 'data.num_{split}': the {split} split is empty, nothing to train or validate on")
-    for scene in scenes:
-        if scene.num_observed != model_cfg.num_observed:
-            raise ConfigError(
-                f"config key 'model.num_observed' = {model_cfg.num_observed}: {split} scene {scene.scene_id} "
-                f"has num_observed {scene.num_observed}"
-            )
-        if scene.num_future != model_cfg.num_future:
-            raise ConfigError(
-                f"config key 'model.num_future' = {model_cfg.num_future}: {split} scene {scene.scene_id} "
-                f"has num_future {scene.num_future}"
-            )
-
-
 def trainer_strategy(name: str) -> str | DDPStrategy:
     """`ddp` tolerates parameters a step leaves unused (an aggregation over one type skips its type scores)."""
     return DDPStrategy(find_unused_parameters=True) if name == "ddp" else name
-
-
-def loader_kwargs(model_cfg: ModelConfig) -> dict[str, Any]:
-    return {
-        "local_radius": model_cfg.local_radius,
-        "max_agent_neighbors": model_cfg.max_agent_neighbors,
-        "max_lane_neighbors": model_cfg.max_lane_neighbors,
-    }
 
 
 def fit(

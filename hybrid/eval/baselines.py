@@ -10,50 +10,24 @@ All three return uniform or given probabilities and implement the `Predictor` pr
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from hybrid.core.geometry import wrap_angle
+from hybrid.core.prediction import KeyPositions, Prediction, rows_by_scene
 from hybrid.data.geometry import project_to_polylines
-from hybrid.data.scene import NO_LANE, Scene
-from hybrid.data.state import MIN_DIRECTION_SPEED, VELOCITY_WINDOW, start_states
-from hybrid.eval.prediction import KeyPositions, Prediction, prediction_targets
+from hybrid.data.scene import NO_LANE, Scene, prediction_targets
+from hybrid.data.state import MIN_DIRECTION_SPEED, VELOCITY_WINDOW, AgentStates, agent_states
 
 
-@dataclass(frozen=True)
-class AgentStates:
-    """The current state of N agents drawn from a list of scenes, one row per agent."""
+class Predictor(Protocol):
+    """Anything that predicts K futures for the agents of a list of scenes."""
 
-    scene_index: np.ndarray  # [N] int64
-    agent_index: np.ndarray  # [N] int64
-    position: np.ndarray  # [N, 2], at the current step
-    velocity: np.ndarray  # [N, 2], least-squares fit over the last observed positions
-    direction: np.ndarray  # [N, 2] unit vector of motion
-    num_future: int
-    dt: float
-    velocity_time: np.ndarray  # [N] s before the current step (<= 0) that `velocity` refers to
+    name: str
 
-    @property
-    def speed(self) -> np.ndarray:
-        return np.linalg.norm(self.velocity, axis=-1)
-
-
-def agent_states(
-    scenes: list[Scene], scene_index: np.ndarray, agent_index: np.ndarray, velocity_window: int = VELOCITY_WINDOW
-) -> AgentStates:
-    """Current position, robust velocity and direction of motion of the given agents: the shared
-    estimate of `hybrid.data.state.start_states`, which the RL env starts its vehicles from too."""
-    num_future, dt = _common_horizon(scenes)
-    rows = len(scene_index)
-    position, velocity, direction = np.zeros((rows, 2)), np.zeros((rows, 2)), np.zeros((rows, 2))
-    velocity_time = np.zeros(rows)
-    for s, scene_rows in enumerate(rows_by_scene(scene_index, len(scenes))):
-        state = start_states(scenes[s], agent_index[scene_rows], velocity_window)
-        position[scene_rows] = state.position
-        velocity[scene_rows] = state.velocity
-        direction[scene_rows] = np.stack([np.cos(state.heading), np.sin(state.heading)], axis=-1)
-        velocity_time[scene_rows] = state.time
-    return AgentStates(scene_index, agent_index, position, velocity, direction, num_future, dt, velocity_time)
+    def predict(self, scenes: list[Scene]) -> Prediction: ...
 
 
 def current_states(scenes: list[Scene], velocity_window: int = VELOCITY_WINDOW) -> AgentStates:
@@ -186,7 +160,7 @@ class LaneFollowingPredictor:
         centerlines = lanes.centerline.astype(np.float64)
         distance, projected, lane_heading = project_to_polylines(states.position[rows], centerlines)  # [N, L]
         motion_heading = np.arctan2(states.direction[rows, 1], states.direction[rows, 0])
-        heading_error = np.abs((lane_heading - motion_heading[:, None] + np.pi) % (2 * np.pi) - np.pi)
+        heading_error = np.abs(wrap_angle(lane_heading - motion_heading[:, None]))
         matches = (distance <= self.search_radius) & (heading_error <= self.max_heading_error)
         segment_length = np.linalg.norm(np.diff(centerlines, axis=1), axis=-1)  # [L, P - 1]
         lane_length = segment_length.sum(axis=1)
@@ -377,26 +351,3 @@ def _uniform_prediction(trajectories: np.ndarray, states: AgentStates) -> Predic
         scene_index=states.scene_index,
         agent_index=states.agent_index,
     )
-
-
-def _common_horizon(scenes: list[Scene]) -> tuple[int, float]:
-    """The one (num_future, dt) of a list of scenes: a Prediction has a single horizon."""
-    if not scenes:
-        raise ValueError("a predictor needs at least one scene")
-    first = scenes[0]
-    for scene in scenes:
-        if (scene.num_future, scene.dt) != (first.num_future, first.dt):
-            raise ValueError(
-                f"scene {scene.scene_id}: (num_future, dt) = {(scene.num_future, scene.dt)} differs from "
-                f"{(first.num_future, first.dt)} of scene {first.scene_id}"
-            )
-    return first.num_future, first.dt
-
-
-def rows_by_scene(scene_index: np.ndarray, num_scenes: int) -> list[np.ndarray]:
-    """Row indices of each scene, in scene order, so that per-scene work needs no search."""
-    if scene_index.size and (scene_index.min() < 0 or scene_index.max() >= num_scenes):
-        raise ValueError(f"scene_index must lie in [0, {num_scenes})")
-    order = np.argsort(scene_index, kind="stable")
-    bounds = np.searchsorted(scene_index[order], np.arange(num_scenes + 1))
-    return [order[bounds[s] : bounds[s + 1]] for s in range(num_scenes)]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hybrid.validation import check_choice, check_range
+from hybrid.core.validation import check_choice, check_range
 
 
 @dataclass

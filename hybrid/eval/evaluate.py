@@ -17,12 +17,12 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from hybrid.console import progress
+from hybrid.core.console import progress
+from hybrid.core.prediction import Prediction, joint_samples, rows_by_scene
 from hybrid.data.scene import Scene
+from hybrid.data.state import agent_states
 from hybrid.eval import metrics
-from hybrid.eval.baselines import agent_states, rows_by_scene
 from hybrid.eval.config import EvalConfig
-from hybrid.eval.prediction import Prediction, joint_samples
 
 AGENT_COLUMNS = ("minADE", "minFDE", "miss", "brier_minFDE")
 ID_COLUMNS = ("scene_id", "agent_id")

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid.core.prediction import Prediction
 from hybrid.data.scene import Scene
-from hybrid.eval.prediction import Prediction
 
 
 def _draw(ax, scene: Scene, scene_index: int, prediction: Prediction, title: str) -> None:

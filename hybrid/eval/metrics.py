@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hybrid.core.geometry import wrap_angle
 from hybrid.data.geometry import points_in_drivable_area
 from hybrid.data.scene import DrivableArea
 
@@ -184,7 +185,7 @@ def kinematic_feasibility(
 
     speed_earlier, speed_later = np.linalg.norm(earlier, axis=-1), np.linalg.norm(later, axis=-1)
     turn = np.arctan2(earlier[..., 1], earlier[..., 0]) - np.arctan2(later[..., 1], later[..., 0])
-    turn = np.abs((turn + np.pi) % (2 * np.pi) - np.pi)  # wrapped to [0, pi]
+    turn = np.abs(wrap_angle(turn))  # in [0, pi]
     travelled = 0.5 * (speed_earlier + speed_later) * gap
     moving = (speed_earlier >= min_curvature_speed) & (speed_later >= min_curvature_speed)
     curvature = np.where(moving, turn / np.maximum(travelled, 1e-9), 0.0)

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid.core.files import atomic_write
+from hybrid.core.prediction import Prediction, joint_probabilities, joint_samples
+from hybrid.core.validation import ConfigError
 from hybrid.data.errors import DataError
 from hybrid.data.scene import Scene
-from hybrid.eval.prediction import Prediction, joint_probabilities, joint_samples
-from hybrid.files import atomic_write
-from hybrid.validation import ConfigError
 
 LEADERBOARD_MODES = 6
 LEADERBOARD_FUTURE = {"av1": 30, "av2": 60}

@@ -41,6 +41,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
+from hybrid.core.geometry import to_frame
 from hybrid.rl import reward as rewards
 from hybrid.rl import vehicle
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, TrackerConfig
@@ -83,14 +84,6 @@ def action_space() -> gym.spaces.Box:
     return gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
 
 
-def _to_frame(vectors: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
-    """Rotate world vectors [S, ..., 2] into frames of heading (cos, sin) [S]."""
-    shape = (-1,) + (1,) * (vectors.ndim - 2)
-    cos, sin = cos.reshape(shape), sin.reshape(shape)
-    x, y = vectors[..., 0], vectors[..., 1]
-    return np.stack([cos * x + sin * y, -sin * x + cos * y], axis=-1)
-
-
 def lane_features(
     state: vehicle.VehicleState,
     node_position: np.ndarray,
@@ -101,15 +94,10 @@ def lane_features(
     cfg: EnvConfig,
 ) -> np.ndarray:
     """[S, Lm, P, LANE_FEATURES] lane nodes in each agent's frame; `lane_passable` is [S, Lm] at this step."""
-    cos, sin = np.cos(state.heading)[:, None, None], np.sin(state.heading)[:, None, None]
-    dx = node_position[..., 0] - state.position[:, None, None, 0]
-    dy = node_position[..., 1] - state.position[:, None, None, 1]
-    ux, uy = node_direction[..., 0], node_direction[..., 1]
+    cos, sin = np.cos(state.heading), np.sin(state.heading)
     features = np.empty((*node_position.shape[:-1], LANE_FEATURES), np.float32)
-    features[..., 0] = (cos * dx + sin * dy) / cfg.position_scale
-    features[..., 1] = (cos * dy - sin * dx) / cfg.position_scale
-    features[..., 2] = cos * ux + sin * uy
-    features[..., 3] = cos * uy - sin * ux
+    features[..., 0:2] = to_frame(node_position - state.position[:, None, None], cos, sin) / cfg.position_scale
+    features[..., 2:4] = to_frame(node_direction, cos, sin)
     features[..., 4:6] = node_offset / _LANE_WIDTH
     features[..., 6] = lane_passable[..., None]
     features *= lane_valid[..., None, None]
@@ -126,9 +114,9 @@ def agent_features(
 ) -> np.ndarray:
     """[S, A, AGENT_FEATURES] the other agents' states relative to each agent."""
     cos, sin = np.cos(state.heading), np.sin(state.heading)
-    local = _to_frame(other_position - state.position[:, None], cos, sin) / cfg.position_scale
+    local = to_frame(other_position - state.position[:, None], cos, sin) / cfg.position_scale
     turn = other_heading - state.heading[:, None]
-    velocity = _to_frame(other_velocity - state.velocity[:, None], cos, sin) / cfg.max_speed
+    velocity = to_frame(other_velocity - state.velocity[:, None], cos, sin) / cfg.max_speed
     features = np.concatenate([local, np.cos(turn)[..., None], np.sin(turn)[..., None], velocity], axis=-1)
     return (features * other_valid[..., None]).astype(np.float32)
 
@@ -146,14 +134,14 @@ def motion_features(
     """[S, motion_size] the agent's own motion state, its current key goal and the heat-map centres `target`
     ([S, 2] the next step's, or [S, n, 2] one per `env.lookahead_steps`; see the module docstring)."""
     cos, sin = np.cos(state.heading), np.sin(state.heading)
-    goal_local = _to_frame(goal - state.position, cos, sin) / cfg.position_scale
+    goal_local = to_frame(goal - state.position, cos, sin) / cfg.position_scale
     targets = target[:, None] if target.ndim == 2 else target
     offsets = np.asarray(cfg.lookahead_steps[: targets.shape[1]], np.float32)
-    relative = _to_frame(targets - state.position[:, None], cos, sin)  # [S, n, 2]
+    relative = to_frame(targets - state.position[:, None], cos, sin)  # [S, n, 2]
     scale = cfg.max_speed * dt * offsets[None, :, None]  # o steps at top speed
     target_local = (relative / scale).reshape(len(targets), -1)
     ref_cos, ref_sin = np.cos(reference[:, 2]), np.sin(reference[:, 2])
-    position = _to_frame(state.position - reference[:, :2], ref_cos, ref_sin) / cfg.position_scale
+    position = to_frame(state.position - reference[:, :2], ref_cos, ref_sin) / cfg.position_scale
     heading = state.heading - reference[:, 2]
     count = state.speed.shape[0]
     return np.concatenate(

@@ -16,12 +16,12 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from hybrid.core.geometry import wrap_angle
+from hybrid.core.prediction import KeyPositions, joint_mode_order
 from hybrid.data.scene import NO_LANE, Scene, TrafficLight
 from hybrid.data.state import start_states
-from hybrid.eval.prediction import KeyPositions, joint_mode_order
 from hybrid.rl.config import EnvConfig, RLConfig
 from hybrid.rl.subscene import divide, pairs_together, partition
-from hybrid.rl.vehicle import wrap_angle
 
 _PASSABLE = np.zeros(len(TrafficLight), np.float32)  # passable state of a lane node, by TrafficLight value
 _PASSABLE[[TrafficLight.NONE, TrafficLight.GREEN, TrafficLight.YELLOW]] = (1.0, 1.0, 0.5)
@@ -115,6 +115,14 @@ def build_pool(
     if not records:
         raise ValueError("no agents to simulate: the key positions name no agent of these scenes")
     return EpisodePool(**{f.name: np.stack([r[f.name] for r in records]) for f in fields(EpisodePool)})
+
+
+def scene_dt(scenes: list[Scene]) -> float:
+    """The one sampling interval of the scenes a pool is built from: the env steps at it."""
+    rates = {scene.dt for scene in scenes}
+    if len(rates) != 1:
+        raise ValueError(f"scenes mix sampling intervals {sorted(rates)}; the env needs one dt")
+    return rates.pop()
 
 
 def _yaw_rate(scene: Scene, agents: np.ndarray) -> np.ndarray:

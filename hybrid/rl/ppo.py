@@ -28,12 +28,12 @@ from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.utils import explained_variance
 
+from hybrid.core.prediction import KeyPositions
 from hybrid.data.scene import Scene
-from hybrid.eval.prediction import KeyPositions
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv
 from hybrid.rl.policy import policy_kwargs
-from hybrid.rl.pool import build_pool
+from hybrid.rl.pool import build_pool, scene_dt
 from hybrid.rl.progress import PPOProgress
 from hybrid.rl.subscene import ground_truth_key_positions
 
@@ -269,13 +269,6 @@ def select_scenes(key_positions: KeyPositions, chosen: np.ndarray) -> KeyPositio
         agent_index=key_positions.agent_index[rows],
         steps=key_positions.steps,
     )
-
-
-def scene_dt(scenes: list[Scene]) -> float:
-    rates = {scene.dt for scene in scenes}
-    if len(rates) != 1:
-        raise ValueError(f"scenes mix sampling intervals {sorted(rates)}; the env needs one dt")
-    return rates.pop()
 
 
 def make_model(env: SubSceneVecEnv, policy_cfg: PolicyConfig, rl_cfg: RLConfig, seed: int) -> HybridPPO:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from hybrid.console import progress
+from hybrid.core.console import progress
 
 
 class PPOProgress(BaseCallback):

@@ -19,14 +19,13 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy, MultiInputActorCriticPolicy
 
-from hybrid.console import progress
+from hybrid.core.console import progress
+from hybrid.core.prediction import KeyPositions, Prediction, joint_mode_order
 from hybrid.data.scene import Scene
-from hybrid.eval.prediction import KeyPositions, Prediction, joint_mode_order
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv, action_space, observation_space
 from hybrid.rl.policy import policy_kwargs
-from hybrid.rl.pool import build_pool
-from hybrid.rl.ppo import scene_dt
+from hybrid.rl.pool import build_pool, scene_dt
 from hybrid.rl.tracker import KeyTracker
 
 _POLICY_CHUNK = 2048  # slots per policy forward, bounds the attention temporaries

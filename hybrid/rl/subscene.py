@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid.core.prediction import KeyPositions
 from hybrid.data.geometry import project_to_polylines
-from hybrid.data.scene import NO_LANE, Scene
-from hybrid.eval.prediction import KeyPositions, prediction_targets
+from hybrid.data.scene import NO_LANE, Scene, prediction_targets
 from hybrid.rl.config import RLConfig
 
 _MIN_DISPLACEMENT = 0.5  # m, below this the motion toward a key position has no reliable direction

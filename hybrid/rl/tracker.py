@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hybrid.core.geometry import to_frame
 from hybrid.rl.config import EnvConfig, TrackerConfig
 from hybrid.rl.vehicle import VehicleState
 
@@ -47,8 +48,7 @@ class KeyTracker:
         next_speed = np.clip(state.speed + speed_action * env.max_speed_increment, 0.0, env.max_speed)
 
         ahead = key_path[:, min(t + cfg.lookahead_steps - 1, horizon - 1)]
-        dx, dy = ahead[:, 0] - state.position[:, 0], ahead[:, 1] - state.position[:, 1]
-        forward, left = cos * dx + sin * dy, cos * dy - sin * dx
+        forward, left = to_frame(ahead - state.position, cos, sin).T
         distance = np.hypot(forward, left)
         lookahead = np.maximum(distance, cfg.min_lookahead)
         curvature = np.where(distance > _MIN_TARGET_DISTANCE, 2.0 * left / lookahead**2, 0.0)  # 2 sin α / l_d

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid.core.geometry import to_world, wrap_angle
 from hybrid.rl.config import EnvConfig
 
 
@@ -26,10 +27,6 @@ class VehicleState:
     accel: np.ndarray  # [S] longitudinal acceleration of the last step
     angle_increment: np.ndarray  # [S] front-wheel angle increment (point mass: heading change) of the last step
     yaw_rate: np.ndarray  # [S]
-
-
-def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 def initial_state(
@@ -92,10 +89,7 @@ def point_mass_step(state: VehicleState, action: np.ndarray, cfg: EnvConfig, dt:
     """Holonomic point mass: the action is a velocity increment in the agent frame, |Δv| bounded per axis."""
     cos, sin = np.cos(state.heading), np.sin(state.heading)
     increment = action * cfg.max_speed_increment
-    world_increment = np.stack(
-        [cos * increment[:, 0] - sin * increment[:, 1], sin * increment[:, 0] + cos * increment[:, 1]], axis=-1
-    )
-    velocity = state.velocity + world_increment
+    velocity = state.velocity + to_world(increment, cos, sin)
     speed = np.linalg.norm(velocity, axis=-1)
     too_fast = speed > cfg.max_speed
     velocity = np.where(too_fast[:, None], velocity * (cfg.max_speed / np.maximum(speed, 1e-6))[:, None], velocity)

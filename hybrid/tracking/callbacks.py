@@ -9,8 +9,8 @@ from hydra.experimental.callback import Callback
 from mlflow.entities import RunStatus
 from omegaconf import DictConfig
 
-from hybrid.console import quiet_console
-from hybrid.errors import exit_on_user_error
+from hybrid.core.console import quiet_console
+from hybrid.core.errors import exit_on_user_error
 from hybrid.tracking.runs import (
     ERROR_TAG,
     Run,

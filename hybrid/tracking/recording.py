@@ -27,8 +27,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from hybrid.core.prediction import KeyPositions, Prediction
 from hybrid.data.scene import Scene
-from hybrid.eval.prediction import KeyPositions, Prediction
 
 REWARD_TERMS = ("goal", "smooth", "collision", "total")
 # line and point radii in screen points (rerun's negative radii), readable at any zoom

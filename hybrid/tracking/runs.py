@@ -35,8 +35,8 @@ from mlflow.utils.mlflow_tags import (
     MLFLOW_SOURCE_TYPE,
 )
 
-from hybrid.errors import UserError
-from hybrid.files import file_lock
+from hybrid.core.errors import UserError
+from hybrid.core.files import file_lock
 
 DEFAULT_URI = "sqlite:///mlflow.db"
 ERROR_TAG = "error"  # on a parent run: why its job (or one job of its sweep) failed

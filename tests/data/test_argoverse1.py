@@ -9,10 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from hybrid.core.validation import ConfigError
 from hybrid.data.argoverse1 import kinematics_from_positions, load_av1_csv
 from hybrid.data.errors import DataError
 from hybrid.data.scene import AgentType
-from hybrid.validation import ConfigError
 from tests.av1_files import write_test_obs
 
 

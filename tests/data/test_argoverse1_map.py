@@ -13,6 +13,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from benchmarks import bench_av1_map
+from hybrid.core.validation import ConfigError
 from hybrid.data.argoverse1 import load_av1_csv
 from hybrid.data.argoverse1_map import HALF_LANE_WIDTH, add_av1_map, city_map_for
 from hybrid.data.config import DataConfig
@@ -23,7 +24,6 @@ from hybrid.data.sources import load_splits
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
 from hybrid.eval.config import EvalConfig
 from hybrid.eval.evaluate import evaluate
-from hybrid.validation import ConfigError
 from tests.cli import run_train
 from tests.data.av1_maps import MapLane, argoverse_lookup, translation, write_city_map, write_maps_following_tracks
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hybrid.core.validation import ConfigError
 from hybrid.data import sources
 from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError
@@ -24,7 +25,6 @@ from hybrid.data.sources import (
     load_splits,
     ordered_map,
 )
-from hybrid.validation import ConfigError
 from tests.av1_files import write_test_obs
 
 

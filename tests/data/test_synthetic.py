@@ -4,26 +4,14 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+from hybrid.core.validation import ConfigError
 from hybrid.data.config import SyntheticConfig
-from hybrid.data.describe import (
-    describe,
-    draw_scene_panel,
-    focal_route_count,
-    lane_change_targets,
-    main,
-    panel_view,
-)
+from hybrid.data.describe import describe, draw_scene_panel, main, panel_view
 from hybrid.data.geometry import points_in_drivable_area
+from hybrid.data.modality import focal_route_count, interaction_fraction, is_interactive, lane_change_targets
 from hybrid.data.scene import NO_LANE, AgentType, Scene, TrafficLight
-from hybrid.data.synthetic.generate import (
-    generate_scene,
-    generate_scenes,
-    interaction_fraction,
-    is_interactive,
-    scene_seed,
-)
+from hybrid.data.synthetic.generate import generate_scene, generate_scenes, scene_seed
 from hybrid.data.synthetic.maps import FAMILIES, LANE_POINTS
-from hybrid.validation import ConfigError
 
 DEFAULT = SyntheticConfig()
 NOISE_FREE = SyntheticConfig(position_noise=0.0)

@@ -6,7 +6,7 @@ from dl_scenes import make_scene, transform_scene
 
 from hybrid.data.dataset import make_loader
 from hybrid.data.features import LANE_ATTRIBUTES, collate, featurise
-from hybrid.eval.prediction import prediction_targets
+from hybrid.data.scene import prediction_targets
 
 
 def test_agents_are_the_prediction_targets_in_their_own_frame():

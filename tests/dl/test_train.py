@@ -3,14 +3,16 @@ import torch
 from dl_scenes import make_scene
 from lightning.pytorch.loggers import Logger
 
-from hybrid import console
-from hybrid.console import PROGRESS_ENV
+from hybrid.core import console
+from hybrid.core.console import PROGRESS_ENV
+from hybrid.core.geometry import to_world
+from hybrid.core.prediction import KeyPositions
 from hybrid.data.features import collate, featurise
+from hybrid.data.scene import prediction_targets
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.dl.module import TrajectoryModule
-from hybrid.dl.predictor import DLPredictor, to_world
+from hybrid.dl.predictor import DLPredictor
 from hybrid.dl.train import fit
-from hybrid.eval.prediction import KeyPositions, prediction_targets
 
 SMALL = {"dim": 32, "num_heads": 4, "num_temporal_layers": 1, "num_global_layers": 1}
 
@@ -100,6 +102,7 @@ def test_fit_logs_checkpoints_and_predicts(tmp_path, monkeypatch, capsys):
 def test_to_world_inverts_the_agent_frame():
     scene = make_scene(9)
     features = featurise(scene)
-    world = to_world(features.future, features.origin, features.heading)
+    cos, sin = np.cos(features.heading), np.sin(features.heading)
+    world = to_world(features.future.astype(np.float64), cos, sin) + features.origin[:, None]
     truth = scene.agents.position[features.agent_index, scene.num_observed :]
     np.testing.assert_allclose(world[features.future_valid], truth[features.future_valid], atol=1e-3)

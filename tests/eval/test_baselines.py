@@ -3,6 +3,7 @@ import itertools
 import numpy as np
 import pytest
 
+from hybrid.core.prediction import KeyPositions
 from hybrid.data.state import estimate_velocity
 from hybrid.eval.baselines import (
     ConstantVelocityPredictor,
@@ -11,7 +12,6 @@ from hybrid.eval.baselines import (
     spline_through_key_positions,
     travelled_distance,
 )
-from hybrid.eval.prediction import KeyPositions
 from tests.eval.scenes import make_lanes, make_scene, straight_tracks
 
 NUM_OBSERVED, NUM_FUTURE, DT = 20, 30, 0.1

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
+from hybrid.core.prediction import Prediction
+from hybrid.core.validation import ConfigError
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
 from hybrid.eval.config import EvalConfig
 from hybrid.eval.evaluate import evaluate, evaluate_scenes, table_means
-from hybrid.eval.prediction import Prediction
-from hybrid.validation import ConfigError
 from tests.eval.scenes import make_scene, square_area, straight_tracks
 
 NUM_OBSERVED, NUM_FUTURE, DT = 20, 30, 0.1

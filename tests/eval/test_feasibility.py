@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
+from hybrid.core.prediction import Prediction
 from hybrid.data.config import SyntheticConfig
+from hybrid.data.scene import prediction_targets
+from hybrid.data.state import agent_states
 from hybrid.data.synthetic.generate import generate_scenes
 from hybrid.eval import metrics
-from hybrid.eval.baselines import agent_states
 from hybrid.eval.config import EvalConfig
 from hybrid.eval.evaluate import evaluate
-from hybrid.eval.prediction import Prediction, prediction_targets
 
 
 def _ground_truth_as_prediction(scenes):

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
+from hybrid.core.prediction import joint_mode_order, joint_probabilities, joint_samples
 from hybrid.eval import metrics
-from hybrid.eval.prediction import joint_mode_order, joint_probabilities, joint_samples
 from tests.eval.scenes import square_area
 
 

@@ -8,12 +8,12 @@ import h5py
 import numpy as np
 import pytest
 
+from hybrid.core.prediction import Prediction
+from hybrid.core.validation import ConfigError
 from hybrid.data.argoverse1 import load_av1_csv
 from hybrid.data.errors import DataError
 from hybrid.eval.baselines import ConstantVelocityPredictor
-from hybrid.eval.prediction import Prediction
 from hybrid.eval.submission import check_leaderboard, write_leaderboard_file
-from hybrid.validation import ConfigError
 from tests.av1_files import write_test_obs
 
 

@@ -14,7 +14,7 @@ from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 
 from hybrid.config import to_config
-from hybrid.errors import UserError, exit_on_user_error
+from hybrid.core.errors import UserError, exit_on_user_error
 from hybrid.eval.baselines import ConstantVelocityPredictor
 from hybrid.stages import NonFiniteResult, run_stage
 from hybrid.tracking.runs import ERROR_TAG, Tracker

@@ -4,15 +4,15 @@ import numpy as np
 import pytest
 import torch
 
-from hybrid import console
-from hybrid.console import PROGRESS_ENV
+from hybrid.core import console
+from hybrid.core.console import PROGRESS_ENV
+from hybrid.core.validation import ConfigError
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig
 from hybrid.rl.env import observation_space
 from hybrid.rl.policy import SubSceneTransformer
 from hybrid.rl.ppo import train_policy
 from hybrid.rl.rollout import RLPredictor
 from hybrid.rl.subscene import ground_truth_key_positions
-from hybrid.validation import ConfigError
 from tests.rl.scenes import NUM_FUTURE, make_scene, road_scene, speed_change_scenes
 
 ENV, REWARD = EnvConfig(), RewardConfig()

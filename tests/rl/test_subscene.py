@@ -1,7 +1,7 @@
 import numpy as np
 
+from hybrid.core.prediction import KeyPositions
 from hybrid.data.scene import NO_LANE
-from hybrid.eval.prediction import KeyPositions
 from hybrid.rl.config import EnvConfig, RLConfig
 from hybrid.rl.pool import build_pool
 from hybrid.rl.subscene import divide, ground_truth_key_positions, lane_adjacency, pairs_together, partition

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from hybrid.core.geometry import wrap_angle
 from hybrid.rl import vehicle
 from hybrid.rl.config import EnvConfig
 
@@ -32,7 +33,7 @@ def test_constant_steer_follows_circle_of_radius_wheelbase_over_tan_steer():
     angle = speed * steps * DT / radius
     expected = [radius * np.sin(angle), radius * (1 - np.cos(angle))]
     np.testing.assert_allclose(state.position[0], expected, atol=1e-3)
-    assert state.heading[0] == pytest.approx(vehicle.wrap_angle(np.array(angle)), abs=1e-5)
+    assert state.heading[0] == pytest.approx(wrap_angle(np.array(angle)), abs=1e-5)
     assert state.yaw_rate[0] == pytest.approx(speed / radius, rel=1e-5)
 
 

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import rerun as rr
 
-from hybrid.eval.prediction import KeyPositions, Prediction
+from hybrid.core.prediction import KeyPositions, Prediction
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from tests.eval.scenes import make_lanes, make_scene, square_area
 

@@ -11,15 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid.console import progress as console_progress
+from hybrid.core.console import progress as console_progress
 from hybrid.data.config import SyntheticConfig
-from hybrid.data.describe import MIN_LANE_CHANGE_DISTANCE, lane_change_targets
-from hybrid.data.geometry import points_in_drivable_area
+from hybrid.data.modality import INTERACTION_DISTANCE, MIN_LANE_CHANGE_DISTANCE, is_interactive, lane_change_targets
 from hybrid.data.scene import NO_LANE, Agents, DrivableArea, Lanes, Scene
 from hybrid.data.synthetic.maps import RoadMap, make_map, to_scene_map
 from hybrid.data.synthetic.traffic import Motion, Setup, sample_routes, simulate, spawn
 
-INTERACTION_DISTANCE = 1.0  # metres: a CV extrapolation this close to another agent's true future interacts
 MAX_ATTEMPTS = 8  # maps redrawn when no agent stays on the map for the whole horizon
 SCENES_PER_BATCH = 32  # scenes simulated together; results do not depend on it
 SCENES_PER_CHUNK = 4 * SCENES_PER_BATCH  # scenes drawn before batching them by size
@@ -60,30 +58,6 @@ def generate_scenes(
 def scene_seed(seed: int, index: int) -> int:
     """The integer seed of scene `index` of a dataset seeded with `seed` (numpy SeedSequence)."""
     return int(np.random.SeedSequence([seed, index]).generate_state(1, np.uint64)[0] >> np.uint64(1))
-
-
-def is_interactive(scene: Scene) -> bool:
-    """Whether constant-velocity extrapolation of the focal agent leaves the drivable area or comes
-    within 1 m of another agent's true future at the same step (works for any source)."""
-    focal = int(np.flatnonzero(scene.agents.focal)[0])
-    now = scene.current_step
-    agents = scene.agents
-    steps = np.arange(1, scene.num_future + 1)
-    extrapolated = agents.position[focal, now] + steps[:, None] * scene.dt * agents.velocity[focal, now]
-    if scene.drivable_area is not None and not points_in_drivable_area(extrapolated, scene.drivable_area).all():
-        return True
-    others = np.ones(len(agents), bool)
-    others[focal] = False
-    future = agents.position[others, now + 1 :]  # [A - 1, F, 2]
-    close = np.sqrt(((future - extrapolated[None]) ** 2).sum(-1)) < INTERACTION_DISTANCE
-    return bool((close & agents.valid[others, now + 1 :]).any())
-
-
-def interaction_fraction(scenes: list[Scene]) -> float:
-    """Share of scenes whose focal agent interacts (see `is_interactive`)."""
-    if not scenes:
-        raise ValueError("interaction_fraction needs at least one scene")
-    return float(np.mean([is_interactive(scene) for scene in scenes]))
 
 
 @dataclass
@@ -188,7 +162,7 @@ def _assemble(draft: _Draft, motion: Motion, config: SyntheticConfig, num_observ
 
 def _choose_focal(draft: _Draft, motion: Motion, num_observed: int, dt: float, rng: np.random.Generator) -> int:
     """Among agents that stay on the map, prefer those with more than one feasible future (they reach
-    a branch of the lane graph or can change lanes, as `describe.focal_route_count` counts it) and
+    a branch of the lane graph or can change lanes, as `modality.focal_route_count` counts it) and
     those that interact (their constant-velocity extrapolation runs into another agent) or manoeuvre."""
     road, routes, plan, now = draft.road, draft.setup.routes, motion.plan, num_observed - 1
     travel = plan.station[-1] - plan.station[now]

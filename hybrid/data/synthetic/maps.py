@@ -14,9 +14,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from hybrid.core.validation import ConfigError
 from hybrid.data.config import SYNTHETIC_FAMILIES
 from hybrid.data.scene import NO_LANE, DrivableArea, Lanes, TrafficLight, TurnDirection
-from hybrid.validation import ConfigError
 
 FAMILIES = SYNTHETIC_FAMILIES
 LANE_POINTS = 20  # every lane of every synthetic scene is resampled to this many points

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from hybrid.errors import UserError
+from hybrid.core.errors import UserError
 
 
 class ConfigError(UserError, ValueError):

@@ -6,8 +6,8 @@ from pathlib import Path
 
 from hybrid.data.cache import read_cache, write_cache
 from hybrid.data.config import SyntheticConfig
+from hybrid.data.describe import ensure_card
 from hybrid.data.errors import SkipReport
-from hybrid.data.prepare import ensure_card
 from hybrid.data.sources import LoadedData
 from hybrid.data.synthetic.generate import generate_scenes
 

@@ -1,13 +1,11 @@
-"""The one output type every predictor returns, whatever it is (CV, lane-following, DL, hybrid)."""
+"""The hand-off types: the one output every predictor returns (CV, lane-following, DL, hybrid), and the key
+positions the DL stage hands to the RL stage, with the joint-sample order both are read in."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
-
-from hybrid.data.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -33,14 +31,6 @@ class Prediction:
     @property
     def num_modes(self) -> int:
         return int(self.trajectories.shape[1])
-
-
-class Predictor(Protocol):
-    """Anything that predicts K futures for the agents of a list of scenes."""
-
-    name: str
-
-    def predict(self, scenes: list[Scene]) -> Prediction: ...
 
 
 @dataclass(frozen=True)
@@ -106,6 +96,10 @@ def joint_probabilities(probabilities: np.ndarray, focal: np.ndarray) -> np.ndar
     return product / max(float(product.sum()), 1e-300)
 
 
-def prediction_targets(scene: Scene) -> np.ndarray:
-    """Indices of the agents every predictor must predict: those observed at the current step."""
-    return np.flatnonzero(scene.agents.valid[:, scene.current_step])
+def rows_by_scene(scene_index: np.ndarray, num_scenes: int) -> list[np.ndarray]:
+    """Row indices of each scene, in scene order, so that per-scene work needs no search."""
+    if scene_index.size and (scene_index.min() < 0 or scene_index.max() >= num_scenes):
+        raise ValueError(f"scene_index must lie in [0, {num_scenes})")
+    order = np.argsort(scene_index, kind="stable")
+    bounds = np.searchsorted(scene_index[order], np.arange(num_scenes + 1))
+    return [order[bounds[s] : bounds[s + 1]] for s in range(num_scenes)]

@@ -13,20 +13,18 @@ import hashlib
 import json
 from pathlib import Path
 
-from hybrid.files import atomic_write
+from hybrid.core.files import atomic_write
 
 PACKAGE = "hybrid"
-PACKAGE_ROOT = Path(__file__).resolve().parent
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 # modules that only shape the terminal (log filters, progress bars): editing them changes no output, so
 # they are left out of every closure rather than rebuild the data cache and retrain both stages
-PRESENTATION_MODULES = frozenset({"hybrid.console"})
+PRESENTATION_MODULES = frozenset({"hybrid.core.console"})
 
 
 def config_hash(*sections: object) -> str:
     """sha256 of config sections (dataclasses, mappings, plain values) in a stable JSON form."""
-    payload = [
-        dataclasses.asdict(s) if dataclasses.is_dataclass(s) and not isinstance(s, type) else s for s in sections
-    ]
+    payload = [_plain(section) for section in sections]
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=_json_default)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -99,7 +97,7 @@ def import_closure(*entry_modules: str) -> list[str]:
             continue
         seen.add(module)
         pending.extend(_parents(module))
-        pending.extend(_project_imports(module))
+        pending.extend(project_imports(module))
     return sorted(seen)
 
 
@@ -120,7 +118,8 @@ def _parents(module: str) -> list[str]:
     return [".".join(parts[:end]) for end in range(1, len(parts))]
 
 
-def _project_imports(module: str) -> tuple[str, ...]:
+def project_imports(module: str) -> tuple[str, ...]:
+    """The project modules `module` imports anywhere in its source (module level, in functions, relative)."""
     path = module_path(module)
     is_package = path.name == "__init__.py"
     found: list[str] = []
