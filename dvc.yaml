@@ -2,12 +2,13 @@
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
 # the whole conf/ tree (a profile or a default it composes changes what every stage computes). A rerun
 # stage is cheap where nothing it uses changed: stage outputs are cached under .cache/stages by config hash and
-# by the source of the modules they import (hybrid/hashing.py), so each stage depends on the whole package here
+# by the source of the modules they import (hybrid/core/hashing.py), so each stage depends on the whole package here
 # and the finer decision is the stage cache's.
 stages:
   data:
     cmd: python -m hybrid.data.prepare profile=${profile}
     deps:
+      - hybrid/core
       - hybrid/data
       - conf/config.yaml
       - conf/data

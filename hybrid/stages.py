@@ -50,7 +50,7 @@ class NonFiniteResult(UserError):
     hint = "a trained stage diverged or the data holds extreme values: lower trainer.lr or check the input files"
 
 
-# what each stage's outputs are built by: their import closures key the outputs (hybrid/hashing.py)
+# what each stage's outputs are built by: their import closures key the outputs (hybrid/core/hashing.py)
 DL_STAGE_MODULES = ("hybrid.dl.train", "hybrid.dl.predictor")
 RL_STAGE_MODULES = ("hybrid.rl.ppo", "hybrid.rl.rollout")
 KEY_LENGTH = 16  # hex digits of a stage output's folder name and of a row's config hash

@@ -1,6 +1,6 @@
 """Cache keys, fast: a stage output's key and the data cache's key change with what builds them, and only then.
 
-The end-to-end retraining check is tests/test_hashing.py (slow); here the keys themselves are compared, with the
+The end-to-end retraining check is tests/core/test_hashing.py (slow); here the keys themselves are compared, with the
 code read from a copy of the package so that a module can be edited without touching the checkout.
 """
 

@@ -1,4 +1,4 @@
-"""Lightning's progress bar in the console's one bar style (hybrid/console.py), labelled with the
+"""Lightning's progress bar in the console's one bar style (hybrid/core/console.py), labelled with the
 training it counts, so a sweep's console says which DL stage is training and at which epoch."""
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ def evaluate(
     - DAC: the leaderboard's drivable-area compliance by default (`cfg.dac_agents=focal`: the focal agents, every
       mode), over the scenes that have a drivable area; DAC_all the same over every predicted agent. The keys
       are absent when no scene has a drivable area (absent, never a made-up 1.0).
-    - collision_rate: on the joint samples (`prediction.joint_samples`: joint sample r is every
+    - collision_rate: on the joint samples (`hybrid.core.prediction.joint_samples`: joint sample r is every
       agent's rank-r mode, the one the RL rollout simulates together), the pooled pairs of predicted
       agents that come closer than `cfg.collision_distance` at the same step, over every scene and
       joint sample; absent when no scene has two predicted agents.
@@ -52,7 +52,7 @@ def evaluate(
       baselines and the RL env start from): the handover from the observation is judged against the
       state the predictors were given, and neither it nor the path is failed for observation noise.
 
-    A progress bar named `label` counts the scenes (hybrid/console.py: only on a terminal, only if slow).
+    A progress bar named `label` counts the scenes (hybrid/core/console.py: only on a terminal, only if slow).
 
     Raises ValueError when a focal agent observed at the current step has no prediction, when the
     prediction does not fit the scenes, or when there is no focal agent to score.

@@ -104,7 +104,7 @@ def collision_rate(scene_positions: list[np.ndarray], collision_distance: float)
 def joint_collision_counts(joint: np.ndarray, collision_distance: float) -> tuple[int, int]:
     """Colliding and total agent pairs `(colliding, total)` over the joint samples of one scene.
 
-    `joint` is `[M, K, F, 2]`: column r is joint sample r (`prediction.joint_samples`); the pairs of each
+    `joint` is `[M, K, F, 2]`: column r is joint sample r (`hybrid.core.prediction.joint_samples`); the pairs of each
     sample are counted, and the samples are pooled.
     """
     counts = [colliding_pairs(joint[:, r], collision_distance) for r in range(joint.shape[1])]

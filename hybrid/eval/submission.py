@@ -5,7 +5,7 @@
   30 steps, mode after mode, each row carrying its mode's probability; a sequence's 6 sum to 1.
 - Argoverse 2 (av2's own `ChallengeSubmission`, serialised by its `to_parquet`): per scenario, K = 6
   trajectories of 60 steps for the focal and every scored track, and one probability per world.
-  World r is joint sample r (`prediction.joint_samples`: every track's rank-r mode by probability, the
+  World r is joint sample r (`hybrid.core.prediction.joint_samples`: every track's rank-r mode by probability, the
   pairing the RL rollout simulates and the collision rate scores), with its probability by
   `joint_probabilities` (the focal track's rank-r probability).
 

@@ -1,4 +1,4 @@
-"""PPO's labelled progress bar: the console's one bar style (hybrid/console.py) instead of SB3's
+"""PPO's labelled progress bar: the console's one bar style (hybrid/core/console.py) instead of SB3's
 unlabelled rich bar, so a sweep's console says which policy is training."""
 
 from __future__ import annotations
