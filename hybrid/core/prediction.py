@@ -3,9 +3,13 @@ positions the DL stage hands to the RL stage, with the joint-sample order both a
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
+from hybrid.core.files import atomic_write
 
 
 @dataclass(frozen=True)
@@ -48,13 +52,11 @@ class KeyPositions:
     agent_index: np.ndarray  # [N] int64
     steps: np.ndarray  # [n_key] int64
 
-    def save(self, path: str) -> None:
-        """Write atomically (temporary file, then rename), so no half-written file is ever read."""
-        import os
-
-        tmp = f"{path}.tmp.npz"
-        np.savez(tmp, **{name: getattr(self, name) for name in _KEY_POSITION_FIELDS})
-        os.replace(tmp, path)
+    def save(self, path: str | Path) -> None:
+        """Write atomically (`atomic_write`), so no half-written file is ever read."""
+        archive = io.BytesIO()
+        np.savez(archive, **{name: getattr(self, name) for name in _KEY_POSITION_FIELDS})
+        atomic_write(path, archive.getvalue())
 
     @staticmethod
     def load(path: str) -> KeyPositions:

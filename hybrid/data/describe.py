@@ -7,15 +7,15 @@ writes DIR/card.json, DIR/card.md and DIR/scenes.png.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import logging
-import os
-import tempfile
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
+from hybrid.core.files import atomic_write
 from hybrid.data.config import SyntheticConfig
 from hybrid.data.modality import focal_route_count, is_interactive
 from hybrid.data.scene import NO_LANE, Scene, TrafficLight
@@ -207,20 +207,12 @@ def draw_scene_panel(scenes: list[Scene], path: str | Path, count: int = 6) -> N
     ]
     figure.legend(handles=legend, loc="lower center", ncol=len(legend), fontsize=9, frameon=False)
     figure.tight_layout(rect=(0, 0.04, 1, 1))
-    _atomic_write(Path(path), lambda handle: figure.savefig(handle, format="png", dpi=110))
-    plt.close(figure)
-
-
-def _atomic_write(path: Path, write) -> None:
+    image = io.BytesIO()
+    figure.savefig(image, format="png", dpi=110)
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            write(handle)
-        os.replace(temporary, path)
-    except BaseException:
-        os.unlink(temporary)
-        raise
+    atomic_write(path, image.getvalue())
+    plt.close(figure)
 
 
 def _markdown(card: dict) -> str:
@@ -246,8 +238,9 @@ CARD_FILES = ("card.json", "card.md", "scenes.png")
 def write_card(scenes: list[Scene], out: Path) -> dict:
     """The dataset card (JSON + Markdown) and a panel of sample scenes, one per family first."""
     card = describe(scenes)
-    _atomic_write(out / "card.json", lambda h: h.write(json.dumps(card, indent=2).encode()))
-    _atomic_write(out / "card.md", lambda h: h.write(_markdown(card).encode()))
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "card.json", json.dumps(card, indent=2).encode())
+    atomic_write(out / "card.md", _markdown(card).encode())
     by_family: dict[str, Scene] = {}
     for scene in scenes:
         by_family.setdefault(scene.city, scene)

@@ -8,8 +8,6 @@ describes; every run then logs it to MLflow. Split sizes and the card's headline
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import hydra
@@ -17,6 +15,7 @@ from omegaconf import DictConfig
 
 from hybrid.config import register_configs, to_config
 from hybrid.core.errors import exit_on_user_error
+from hybrid.core.files import atomic_write
 from hybrid.data.describe import ensure_card
 from hybrid.data.sources import LoadedData, load_splits
 from hybrid.runtime import configure_threads
@@ -43,9 +42,7 @@ def main(cfg: DictConfig) -> None:
     metrics = data_metrics(loaded, ensure_card(loaded))
     out = Path("metrics/data.json")
     out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile("w", dir=out.parent, delete=False, suffix=".tmp") as handle:
-        json.dump({"manifest_hash": loaded.manifest_hash, **metrics}, handle, indent=2, sort_keys=True)
-    os.replace(handle.name, out)
+    atomic_write(out, json.dumps({"manifest_hash": loaded.manifest_hash, **metrics}, indent=2, sort_keys=True).encode())
     print(json.dumps(metrics, indent=2))
 
 
