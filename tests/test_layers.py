@@ -5,9 +5,11 @@ by the parser that keys the caches (`hybrid.core.hashing.project_imports`), so n
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-from hybrid.core.hashing import PACKAGE_ROOT, import_closure, project_imports
+from hybrid.core import hashing
 
 # module (and everything under it) -> (floor, room): a module imports from lower floors and from its own room only
 ROOMS = {
@@ -31,10 +33,14 @@ INFERENCE_AND_TRAINING = [("hybrid.dl.predictor", "hybrid.dl.train"), ("hybrid.r
 
 def package_modules() -> list[str]:
     modules = []
-    for path in sorted(PACKAGE_ROOT.rglob("*.py")):
-        parts = path.relative_to(PACKAGE_ROOT.parent).with_suffix("").parts
+    for path in sorted(hashing.PACKAGE_ROOT.rglob("*.py")):
+        parts = path.relative_to(hashing.PACKAGE_ROOT.parent).with_suffix("").parts
         modules.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
     return modules
+
+
+def imports() -> dict[str, set[str]]:
+    return {module: set(hashing.project_imports(module)) - {module} for module in package_modules()}
 
 
 def room(module: str) -> tuple[int, str]:
@@ -46,31 +52,28 @@ def room(module: str) -> tuple[int, str]:
     return ROOMS[max(owners, key=len)]
 
 
-def imports() -> dict[str, set[str]]:
-    return {module: set(project_imports(module)) - {module} for module in package_modules()}
-
-
-def test_no_module_imports_from_a_higher_floor_or_a_neighbouring_room():
-    upward = []
-    for module, imported in imports().items():
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """Each import of a module from another room on its own floor or above."""
+    found = []
+    for module, imported in sorted(graph.items()):
         floor, own = room(module)
         for target in sorted(imported):
             target_floor, target_room = room(target)
             if target_room != own and target_floor >= floor:
-                upward.append(f"{module} ({own}, floor {floor}) imports {target} ({target_room}, floor {target_floor})")
-    assert not upward, "\n".join(upward)
+                found.append(f"{module} ({own}, floor {floor}) imports {target} ({target_room}, floor {target_floor})")
+    return found
 
 
-def test_no_modules_import_each_other_in_a_circle():
-    graph = imports()
+def circles(graph: dict[str, set[str]]) -> list[str]:
+    """Each circle a depth-first walk of the import graph closes, as `a -> b -> a`."""
     state: dict[str, str] = {}  # "open" while on the current path, "done" once every path from it is explored
-    circles: list[str] = []
+    found: list[str] = []
 
     def visit(module: str, path: list[str]) -> None:
         state[module] = "open"
-        for target in sorted(graph[module]):
+        for target in sorted(graph.get(module, ())):
             if state.get(target) == "open":
-                circles.append(" -> ".join([*path[path.index(target) :], target]))
+                found.append(" -> ".join([*path[path.index(target) :], target]))
             elif target not in state:
                 visit(target, [*path, target])
         state[module] = "done"
@@ -78,16 +81,43 @@ def test_no_modules_import_each_other_in_a_circle():
     for module in sorted(graph):
         if module not in state:
             visit(module, [module])
-    assert not circles, "\n".join(circles)
+    return found
+
+
+def test_no_module_imports_from_a_higher_floor_or_a_neighbouring_room():
+    assert not upward_imports(imports()), "\n".join(upward_imports(imports()))
+
+
+def test_no_modules_import_each_other_in_a_circle():
+    assert not circles(imports()), "\n".join(circles(imports()))
 
 
 @pytest.mark.parametrize(("inference", "training"), INFERENCE_AND_TRAINING)
 def test_inference_never_imports_training(inference: str, training: str):
-    assert training not in import_closure(inference)
+    assert training not in hashing.import_closure(inference)
 
 
 def test_every_module_is_read():
-    modules = package_modules()
-    assert {"hybrid", "hybrid.core.prediction", "hybrid.data.synthetic.generate", "hybrid.train"} <= set(modules)
-    assert "hybrid.data.synthetic.generate" in imports()["hybrid.data.describe"]  # a module-level import
-    assert "hybrid.dl.train" in imports()["hybrid.stages"]  # a function-level import
+    graph = imports()
+    assert {"hybrid", "hybrid.core.prediction", "hybrid.data.synthetic.generate", "hybrid.train"} <= set(graph)
+    assert "hybrid.data.synthetic.generate" in graph["hybrid.data.describe"]  # a module-level import
+    assert "hybrid.dl.train" in graph["hybrid.stages"]  # a function-level import
+
+
+def test_a_relative_upward_import_in_a_function_and_the_circle_it_closes_are_caught(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    package = tmp_path / "hybrid"
+    for folder in (package / "data", package / "eval"):
+        folder.mkdir(parents=True)
+        (folder / "__init__.py").write_text("")
+    (package / "__init__.py").write_text("")
+    (package / "data" / "scene.py").write_text("def score():\n    from ..eval import metrics\n")
+    (package / "eval" / "metrics.py").write_text("from hybrid.data.scene import score\n")
+    monkeypatch.setattr(hashing, "PACKAGE_ROOT", package)
+    graph = imports()
+    assert upward_imports(graph) == [
+        "hybrid.data.scene (data, floor 1) imports hybrid.eval (eval, floor 3)",
+        "hybrid.data.scene (data, floor 1) imports hybrid.eval.metrics (eval, floor 3)",
+    ]
+    assert circles(graph) == ["hybrid.data.scene -> hybrid.eval.metrics -> hybrid.data.scene"]
