@@ -1,4 +1,4 @@
-"""Lightning's progress bar in the console's one bar style (hybrid/console.py), labelled with the
+"""Lightning's progress bar in the console's one bar style (hybrid/core/console.py), labelled with the
 training it counts, so a sweep's console says which DL stage is training and at which epoch."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from typing import Any
 import lightning as L
 from lightning.pytorch.callbacks.progress.tqdm_progress import Tqdm, TQDMProgressBar, convert_inf
 
-from hybrid.console import progress
+from hybrid.core.console import progress
 
 
 class LabelledProgressBar(TQDMProgressBar):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hybrid.core.geometry import wrap_angle
 from hybrid.data.geometry import points_in_drivable_area
 from hybrid.data.scene import DrivableArea
 
@@ -103,7 +104,7 @@ def collision_rate(scene_positions: list[np.ndarray], collision_distance: float)
 def joint_collision_counts(joint: np.ndarray, collision_distance: float) -> tuple[int, int]:
     """Colliding and total agent pairs `(colliding, total)` over the joint samples of one scene.
 
-    `joint` is `[M, K, F, 2]`: column r is joint sample r (`prediction.joint_samples`); the pairs of each
+    `joint` is `[M, K, F, 2]`: column r is joint sample r (`hybrid.core.prediction.joint_samples`); the pairs of each
     sample are counted, and the samples are pooled.
     """
     counts = [colliding_pairs(joint[:, r], collision_distance) for r in range(joint.shape[1])]
@@ -184,7 +185,7 @@ def kinematic_feasibility(
 
     speed_earlier, speed_later = np.linalg.norm(earlier, axis=-1), np.linalg.norm(later, axis=-1)
     turn = np.arctan2(earlier[..., 1], earlier[..., 0]) - np.arctan2(later[..., 1], later[..., 0])
-    turn = np.abs((turn + np.pi) % (2 * np.pi) - np.pi)  # wrapped to [0, pi]
+    turn = np.abs(wrap_angle(turn))  # in [0, pi]
     travelled = 0.5 * (speed_earlier + speed_later) * gap
     moving = (speed_earlier >= min_curvature_speed) & (speed_later >= min_curvature_speed)
     curvature = np.where(moving, turn / np.maximum(travelled, 1e-9), 0.0)

@@ -1,11 +1,11 @@
-"""PPO's labelled progress bar: the console's one bar style (hybrid/console.py) instead of SB3's
+"""PPO's labelled progress bar: the console's one bar style (hybrid/core/console.py) instead of SB3's
 unlabelled rich bar, so a sweep's console says which policy is training."""
 
 from __future__ import annotations
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from hybrid.console import progress
+from hybrid.core.console import progress
 
 
 class PPOProgress(BaseCallback):

@@ -1,13 +1,15 @@
-"""The one output type every predictor returns, whatever it is (CV, lane-following, DL, hybrid)."""
+"""The hand-off types: the one output every predictor returns (CV, lane-following, DL, hybrid), and the key
+positions the DL stage hands to the RL stage, with the joint-sample order both are read in."""
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
-from typing import Protocol
+from pathlib import Path
 
 import numpy as np
 
-from hybrid.data.scene import Scene
+from hybrid.core.files import atomic_write
 
 
 @dataclass(frozen=True)
@@ -35,14 +37,6 @@ class Prediction:
         return int(self.trajectories.shape[1])
 
 
-class Predictor(Protocol):
-    """Anything that predicts K futures for the agents of a list of scenes."""
-
-    name: str
-
-    def predict(self, scenes: list[Scene]) -> Prediction: ...
-
-
 @dataclass(frozen=True)
 class KeyPositions:
     """The DL stage's hand-off to the RL stage: K modes of key positions per agent, world frame.
@@ -58,13 +52,11 @@ class KeyPositions:
     agent_index: np.ndarray  # [N] int64
     steps: np.ndarray  # [n_key] int64
 
-    def save(self, path: str) -> None:
-        """Write atomically (temporary file, then rename), so no half-written file is ever read."""
-        import os
-
-        tmp = f"{path}.tmp.npz"
-        np.savez(tmp, **{name: getattr(self, name) for name in _KEY_POSITION_FIELDS})
-        os.replace(tmp, path)
+    def save(self, path: str | Path) -> None:
+        """Write atomically (`atomic_write`), so no half-written file is ever read."""
+        archive = io.BytesIO()
+        np.savez(archive, **{name: getattr(self, name) for name in _KEY_POSITION_FIELDS})
+        atomic_write(path, archive.getvalue())
 
     @staticmethod
     def load(path: str) -> KeyPositions:
@@ -106,6 +98,10 @@ def joint_probabilities(probabilities: np.ndarray, focal: np.ndarray) -> np.ndar
     return product / max(float(product.sum()), 1e-300)
 
 
-def prediction_targets(scene: Scene) -> np.ndarray:
-    """Indices of the agents every predictor must predict: those observed at the current step."""
-    return np.flatnonzero(scene.agents.valid[:, scene.current_step])
+def rows_by_scene(scene_index: np.ndarray, num_scenes: int) -> list[np.ndarray]:
+    """Row indices of each scene, in scene order, so that per-scene work needs no search."""
+    if scene_index.size and (scene_index.min() < 0 or scene_index.max() >= num_scenes):
+        raise ValueError(f"scene_index must lie in [0, {num_scenes})")
+    order = np.argsort(scene_index, kind="stable")
+    bounds = np.searchsorted(scene_index[order], np.arange(num_scenes + 1))
+    return [order[bounds[s] : bounds[s + 1]] for s in range(num_scenes)]
