@@ -29,6 +29,7 @@ from hybrid.eval.prediction import KeyPositions, Prediction
 from hybrid.files import atomic_write, file_lock
 from hybrid.hashing import code_hash, config_hash
 from hybrid.rl.config import EnvConfig
+from hybrid.rl.policy import POLICIES
 from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state, run_name
@@ -416,7 +417,7 @@ class StageRunner:
         if cfg.tracking.ablation == "reward_weights":
             r = cfg.reward
             return f"w{r.w_goal:g}-{r.w_smooth:g}-{r.w_collision:g}_a{r.alpha:g}"
-        policy = "transformer" if cfg.policy.name == "transformer" else "vanilla"
+        policy = POLICIES[cfg.policy.name].table_name
         return f"{policy}_kin" if cfg.env.kinematics else policy
 
     @contextmanager

@@ -9,7 +9,7 @@ from hybrid.validation import ConfigError, check_choice, check_range
 
 @dataclass
 class PolicyConfig:
-    name: str = "transformer"  # transformer | mlp
+    name: str = "transformer"  # a policy registered in hybrid.rl.policy.POLICIES: transformer | mlp
     dim: int = 64
     num_heads: int = 4
     num_encoder_layers: int = 2
@@ -34,7 +34,9 @@ class PolicyConfig:
     residual_scale: float = 0.3  # residual: the correction's bound, as a share of the env's action bounds
 
     def __post_init__(self) -> None:
-        check_choice("policy.name", self.name, ("transformer", "mlp"))
+        from hybrid.rl.policy import POLICIES  # imported on use: the policies' module imports this one
+
+        POLICIES.check(self.name)
         check_choice("policy.action", self.action, ("direct", "residual"))
         check_range("policy.residual_scale", self.residual_scale, 0.0, 2.0)
         check_range("policy.dim", self.dim, 8, 1024)

@@ -1,5 +1,6 @@
 """Policies for SB3's MultiInputPolicy: vanilla (an MLP over the flattened observation) and the paper's
-Transformer extractor.
+Transformer extractor, each registered in `POLICIES` under its `policy.name` (a new policy is a
+`PolicyExtractor` subclass registered there plus a `conf/policy/` yaml).
 
 The Transformer extractor embeds the motion state M_i, every lane node N_p and (with
 `policy.context=lanes_agents`) every other agent with pointwise linear layers (1×1 convolutions), encodes
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 import math
 from contextlib import nullcontext
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import torch
@@ -36,15 +37,40 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 from torch.nn.attention import SDPBackend, sdpa_kernel
 
+from hybrid.registry import Registry
 from hybrid.rl.config import PolicyConfig
+
+
+class PolicyExtractor(BaseFeaturesExtractor):
+    """A policy of `policy.name`: SB3 builds it from the observation space and the `policy.*` keys it names."""
+
+    table_name: ClassVar[str]  # the policy in Table 3's row names (`<table_name>`, `<table_name>_kin`)
+    config_keys: ClassVar[tuple[str, ...]]  # the `policy.*` keys passed to __init__ as keyword arguments
+
+
+POLICIES: Registry[type[PolicyExtractor]] = Registry("policy.name")
 
 
 def _pointwise(in_features: int, dim: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(in_features, dim), nn.ReLU(), nn.Linear(dim, dim))
 
 
-class SubSceneTransformer(BaseFeaturesExtractor):
+@POLICIES.register("transformer")
+class SubSceneTransformer(PolicyExtractor):
     """Cross-attention from the agent's motion state to its sub-scene context; output [B, dim]."""
+
+    table_name = "transformer"
+    config_keys = (
+        "dim",
+        "num_heads",
+        "num_encoder_layers",
+        "num_decoder_layers",
+        "feedforward_dim",
+        "lane_tokens",
+        "cpu_attention_kernel",
+        "context",
+        "lean_forward",
+    )
 
     def __init__(
         self,
@@ -153,7 +179,8 @@ class SubSceneTransformer(BaseFeaturesExtractor):
         return self.norm(x[:, 0])
 
 
-class KeyWiseMLP(BaseFeaturesExtractor):
+@POLICIES.register("mlp")
+class KeyWiseMLP(PolicyExtractor):
     """Vanilla PPO's first layer: each observation group (motion, lanes + mask, and with
     `policy.context=lanes_agents` agents + mask) flattened and embedded by its own linear layer + ReLU,
     then concatenated; output [B, groups·dim].
@@ -163,6 +190,8 @@ class KeyWiseMLP(BaseFeaturesExtractor):
     policy ended worse than its initialisation (val minADE 3.56 vs 2.47, vanilla_kin, seed 0; key-wise
     2.21 vs 2.50)."""
 
+    table_name = "vanilla"
+    config_keys = ("dim", "context")
     all_groups = (("motion",), ("lanes", "lanes_mask"), ("agents", "agents_mask"))
 
     def __init__(self, observation_space: gym.spaces.Dict, dim: int = 64, context: str = "lanes") -> None:
@@ -186,28 +215,12 @@ class KeyWiseMLP(BaseFeaturesExtractor):
 
 
 def policy_kwargs(cfg: PolicyConfig) -> dict[str, Any]:
-    """Keyword arguments of SB3's MultiInputPolicy for `policy.name`."""
+    """Keyword arguments of SB3's MultiInputPolicy: the extractor registered as `policy.name` and its keys."""
+    extractor = POLICIES[cfg.name]
     net_arch = {"pi": list(cfg.net_arch), "vf": list(cfg.net_arch)}
-    if cfg.name == "mlp":
-        return {
-            "features_extractor_class": KeyWiseMLP,
-            "features_extractor_kwargs": {"dim": cfg.dim, "context": cfg.context},
-            "net_arch": net_arch,
-            "log_std_init": cfg.log_std_init,
-        }
     return {
-        "features_extractor_class": SubSceneTransformer,
-        "features_extractor_kwargs": {
-            "dim": cfg.dim,
-            "num_heads": cfg.num_heads,
-            "num_encoder_layers": cfg.num_encoder_layers,
-            "num_decoder_layers": cfg.num_decoder_layers,
-            "feedforward_dim": cfg.feedforward_dim,
-            "lane_tokens": cfg.lane_tokens,
-            "cpu_attention_kernel": cfg.cpu_attention_kernel,
-            "context": cfg.context,
-            "lean_forward": cfg.lean_forward,
-        },
+        "features_extractor_class": extractor,
+        "features_extractor_kwargs": {key: getattr(cfg, key) for key in extractor.config_keys},
         "net_arch": net_arch,
         "log_std_init": cfg.log_std_init,
     }
