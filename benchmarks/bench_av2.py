@@ -42,9 +42,9 @@ def replicate_scenarios(source: Path, out: Path, count: int) -> list[Path]:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from hybrid.data.sources import list_items
+    from hybrid.data.sources import AV2Source
 
-    originals = list_items(source, "av2")
+    originals = AV2Source().list_items(source)
     if not originals:
         raise FileNotFoundError(f"no AV2 scenario folders (scenario_*.parquet) under {source}")
     tables = [pq.read_table(next(folder.glob("scenario_*.parquet"))) for folder in originals]

@@ -127,16 +127,20 @@ def test_data_cache_key_follows_the_generator_config(tmp_path: Path, monkeypatch
     calls = []
     from hybrid.data import sources
 
-    def generate(cfg, progress):  # the synthetic generator, stood in for: what matters is when it runs
+    def generate(self, cfg, seed, count, progress):  # the synthetic generator, stood in for: when it runs matters
         calls.append(cfg.synthetic.max_agents)
-        return {split: [] for split in sources.SPLITS}
+        return []
 
-    monkeypatch.setattr(sources, "_generate", generate)
+    once = len(sources.SPLITS)  # one call per split builds the cache once
+
+    monkeypatch.setattr(sources.SyntheticSource, "generate", generate)
     config = DataConfig(cache_dir=str(tmp_path), num_train=2, num_val=1, num_test=1)
     first = load_splits(config, progress=False)
-    assert load_splits(config, progress=False).manifest_hash == first.manifest_hash and calls == [40]
+    assert load_splits(config, progress=False).manifest_hash == first.manifest_hash and calls == [40] * once
     fewer = dataclasses.replace(config, synthetic=dataclasses.replace(config.synthetic, max_agents=12))
-    assert load_splits(fewer, progress=False).manifest_hash != first.manifest_hash and calls == [40, 12]
+    assert load_splits(fewer, progress=False).manifest_hash != first.manifest_hash
+    assert calls == [40] * once + [12] * once
     # where the cache lives and how many workers build it are not part of the key
     moved = dataclasses.replace(config, num_workers=3)
-    assert load_splits(moved, progress=False).manifest_hash == first.manifest_hash and calls == [40, 12]
+    assert load_splits(moved, progress=False).manifest_hash == first.manifest_hash
+    assert calls == [40] * once + [12] * once

@@ -40,7 +40,7 @@ class SyntheticConfig:
 
 @dataclass
 class DataConfig:
-    name: str = "synthetic"  # synthetic | av1 | av2
+    name: str = "synthetic"  # a source registered in hybrid.data.sources.SOURCES: synthetic | av1 | av2
     root: str | None = None  # directory of the real dataset (av1, av2)
     map_root: str | None = None  # av1: argoverse-api's map_files/ folder (None: map-free); av2 maps come per scenario
     map_radius: float = 50.0  # m, av1 maps: lanes around current positions, drivable area around tracks
@@ -57,13 +57,15 @@ class DataConfig:
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
 
     def __post_init__(self) -> None:
-        check_choice("data.name", self.name, ("synthetic", "av1", "av2"))
-        if self.name != "synthetic" and not self.root:
+        from hybrid.data.sources import SOURCES  # imported on use: the sources' module imports this one
+
+        source = SOURCES[self.name]
+        if source.reads_files and not self.root:
             raise ConfigError(f"config key 'data.root' must point at the {self.name} dataset (data={self.name})")
-        if self.map_root is not None and self.name != "av1":
+        if self.map_root is not None and not source.takes_map_root:
+            takers = ", ".join(f"data={name}" for name, entry in SOURCES.items() if entry.takes_map_root)
             raise ConfigError(
-                f"config key 'data.map_root' applies to data=av1 only (data={self.name}: "
-                "synthetic scenes are generated with their maps, av2 scenarios carry theirs)"
+                f"config key 'data.map_root' applies to {takers} only (data={self.name} brings its own maps)"
             )
         check_range("data.map_radius", self.map_radius, 1.0, 500.0)
         check_range("data.num_observed", self.num_observed, 2, 200)

@@ -1,5 +1,8 @@
 """The one entry point from a `DataConfig` to train/val/test lists of scenes, cached on disk.
 
+Each `data.name` is a `SceneSource` registered in `SOURCES`: a `GeneratedSource` (scenes from a seed) or a
+`FileSource` (scenes parsed from `data.root`); a new source is one such class plus a `conf/data/` yaml.
+
 Synthetic scenes are generated with one seed per split derived from `data.seed`, so a split
 does not change when another split's size does. Argoverse files are split by the dataset's own
 train/val/test folders when `data.root` has them, otherwise by a seeded shuffle of the sorted
@@ -26,6 +29,7 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -38,12 +42,12 @@ from hybrid.data.errors import DataError, SkipReport
 from hybrid.data.scene import Scene
 from hybrid.files import file_lock
 from hybrid.hashing import FileDigests, code_hash, config_hash
+from hybrid.registry import Registry
 from hybrid.validation import ConfigError
 
 SPLITS = ("train", "val", "test")
 # folder names of the splits in the released datasets (AV1: train, val, test_obs; AV2: train, val, test)
 SPLIT_FOLDERS = {"train": ("train",), "val": ("val", "validation"), "test": ("test", "test_obs")}
-SOURCE_DT = {"av1": AV1_DT, "av2": 0.1}  # both Argoverse releases are sampled at 10 Hz
 # the module whose import closure (every loader, the generator, Scene, the cache) keys the cached scenes
 LOADER_MODULE = "hybrid.data.sources"
 DIGEST_MEMO = "file_digests.json"  # in data.cache_dir: content digests of input files by (path, size, mtime)
@@ -64,12 +68,82 @@ class LoadedData:
     cache_dir: Path
 
 
-def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
-    """Scenes of every split for `cfg`, from the cache when it matches, else built and cached."""
-    if cfg.name == "synthetic":
-        items, fingerprint = {}, []
-    else:
-        _check_dt(cfg)
+class SceneSource:
+    """A `data.name`: what it needs in the config, what keys its cache, and how it writes its scenes."""
+
+    reads_files: ClassVar[bool]  # its scenes come from files under `data.root` (which it then needs)
+    unused_keys: ClassVar[tuple[str, ...]]  # `data.*` keys it never reads, left out of the cache key
+    takes_map_root: ClassVar[bool] = False  # `data.map_root` (separate map files) applies to it
+
+    def inputs(self, cfg: DataConfig) -> tuple[dict[str, list[Path]], list]:
+        """The input items of each split and their fingerprint, the input part of the cache key."""
+        raise NotImplementedError
+
+    def write(
+        self, cfg: DataConfig, items: dict[str, list[Path]], add: Callable[[str, Scene], None], progress: bool
+    ) -> SkipReport:
+        """`add(split, scene)` every scene of every split, in order; the bad inputs that were skipped."""
+        raise NotImplementedError
+
+
+SOURCES: Registry[type[SceneSource]] = Registry("data.name")
+
+
+class GeneratedSource(SceneSource):
+    """Scenes made from `data.seed` alone, with one independent seed per split (`split_seed`)."""
+
+    reads_files = False
+    unused_keys = ("root",)
+
+    def generate(self, cfg: DataConfig, seed: int, count: int, progress: bool) -> list[Scene]:
+        """`count` scenes of one split from its `seed`."""
+        raise NotImplementedError
+
+    def inputs(self, cfg: DataConfig) -> tuple[dict[str, list[Path]], list]:
+        return {}, []
+
+    def write(
+        self, cfg: DataConfig, items: dict[str, list[Path]], add: Callable[[str, Scene], None], progress: bool
+    ) -> SkipReport:
+        for split in SPLITS:
+            for scene in self.generate(cfg, split_seed(cfg.seed, split), getattr(cfg, f"num_{split}"), progress):
+                add(split, scene)
+        return SkipReport()
+
+
+@SOURCES.register("synthetic")
+class SyntheticSource(GeneratedSource):
+    """The embedded generator (`hybrid/data/synthetic/`, knobs in `data.synthetic`)."""
+
+    def generate(self, cfg: DataConfig, seed: int, count: int, progress: bool) -> list[Scene]:
+        # imported on use: the generator is the synthetic source's own dependency
+        from hybrid.data.synthetic.generate import generate_scenes
+
+        return generate_scenes(cfg.synthetic, cfg.num_observed, cfg.num_future, cfg.dt, seed, count, progress)
+
+
+class FileSource(SceneSource):
+    """Scenes parsed from the items under `data.root`, split by its folders or by `data.seed` (`assign_splits`),
+    in `data.num_workers` processes."""
+
+    reads_files = True
+    unused_keys = ("synthetic",)
+    dt: ClassVar[float]  # s, the release's sampling step, which `data.dt` must match
+
+    def list_items(self, directory: Path) -> list[Path]:
+        """The sorted items (files or folders, one scenario each) under `directory`."""
+        raise NotImplementedError
+
+    def load(self, path: Path, num_observed: int, num_future: int, require_future: bool) -> Scene:
+        """One item as a scene; a DataError names the file and the field when it is bad."""
+        raise NotImplementedError
+
+    def check_dt(self, cfg: DataConfig) -> None:
+        if not math.isclose(cfg.dt, self.dt):
+            raise ConfigError(f"config key 'data.dt' = {cfg.dt!r} must be {self.dt} for {cfg.name} (10 Hz)")
+
+    def inputs(self, cfg: DataConfig) -> tuple[dict[str, list[Path]], list]:
+        self.check_dt(cfg)
         items = assign_splits(cfg)
         digests = FileDigests(Path(cfg.cache_dir) / DIGEST_MEMO)
         fingerprint = [
@@ -78,6 +152,48 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
         if cfg.map_root:
             fingerprint.append(["map_files", *_map_fingerprint(cfg, digests)])
         digests.save()
+        return items, fingerprint
+
+    def write(
+        self, cfg: DataConfig, items: dict[str, list[Path]], add: Callable[[str, Scene], None], progress: bool
+    ) -> SkipReport:
+        return _parse(cfg, items, add, progress)
+
+
+@SOURCES.register("av1")
+class AV1Source(FileSource):
+    """Argoverse 1 forecasting CSVs, with the HD maps of `data.map_root` when it is set."""
+
+    dt = AV1_DT
+    takes_map_root = True
+
+    def list_items(self, directory: Path) -> list[Path]:
+        return sorted(directory.rglob("*.csv"))
+
+    def load(self, path: Path, num_observed: int, num_future: int, require_future: bool) -> Scene:
+        return load_av1_csv(path, num_observed, num_future, require_future=require_future)
+
+
+@SOURCES.register("av2")
+class AV2Source(FileSource):
+    """Argoverse 2 motion-forecasting scenario folders (a scenario parquet and its map JSON each)."""
+
+    dt = 0.1
+
+    def list_items(self, directory: Path) -> list[Path]:
+        return sorted({path.parent for path in directory.rglob("scenario_*.parquet")})
+
+    def load(self, path: Path, num_observed: int, num_future: int, require_future: bool) -> Scene:
+        # imported on use: av2 is an optional extra that only this source needs
+        from hybrid.data.argoverse2 import load_av2_scenario
+
+        return load_av2_scenario(path, num_observed, num_future, require_future=require_future)
+
+
+def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
+    """Scenes of every split for `cfg`, from the cache when it matches, else built and cached."""
+    source = SOURCES[cfg.name]()
+    items, fingerprint = source.inputs(cfg)
     key = data_hash(cfg, fingerprint)
     cache_dir = Path(cfg.cache_dir) / key
     with file_lock(cache_dir.with_name(f"{key}.lock")):  # commands started together build it once
@@ -85,13 +201,7 @@ def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
         if loaded is not None:
             return loaded
         writer = CacheWriter(cache_dir, key, SPLITS)
-        if cfg.name == "synthetic":
-            for split, scenes in _generate(cfg, progress).items():
-                for scene in scenes:
-                    writer.add(split, scene)
-            skipped = SkipReport()
-        else:
-            skipped = _parse(cfg, items, writer.add, progress)
+        skipped = source.write(cfg, items, writer.add, progress)
         if skipped:
             log.warning("%s: %s", cfg.name, skipped.summary())
         writer.finish(extra={"source": cfg.name, "skipped": skipped.to_dict()})
@@ -114,11 +224,10 @@ def _read_loaded(cache_dir: Path, key: str) -> LoadedData | None:
 
 def data_hash(cfg: DataConfig, fingerprint: list) -> str:
     """Hash of what decides the scenes: the config keys that matter, the input files, the code."""
-    settings = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_HASHED}
-    if cfg.name == "synthetic":
-        settings.pop("root")
-    else:
-        settings.pop("synthetic")
+    source = SOURCES[cfg.name]
+    unused = NOT_HASHED + source.unused_keys
+    settings = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in unused}
+    if source.reads_files:
         settings["root"] = str(Path(cfg.root).resolve())
     if cfg.map_root:
         settings["map_root"] = str(Path(cfg.map_root).resolve())
@@ -135,7 +244,8 @@ def split_seed(seed: int, split: str) -> int:
 
 
 def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
-    """The files (AV1) or scenario directories (AV2) of each split, at most `num_<split>` each."""
+    """The items (`FileSource.list_items`) of each split, at most `num_<split>` each."""
+    source = SOURCES[cfg.name]()
     root = Path(cfg.root)
     if not root.is_dir():
         raise ConfigError(f"config key 'data.root' = {cfg.root!r} is not a directory")
@@ -144,7 +254,7 @@ def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
     if any(folders.values()):
         chosen = {}
         for split, folder in folders.items():
-            found = list_items(folder, cfg.name) if folder else []
+            found = source.list_items(folder) if folder else []
             order = np.random.default_rng(split_seed(cfg.seed, split)).permutation(len(found))
             chosen[split] = [found[i] for i in order[: wanted[split]]]
             if folder is None:
@@ -156,7 +266,7 @@ def assign_splits(cfg: DataConfig) -> dict[str, list[Path]]:
                     split,
                 )
     else:
-        found = list_items(root, cfg.name)
+        found = source.list_items(root)
         order = np.random.default_rng(cfg.seed).permutation(len(found))
         shuffled = [found[i] for i in order]
         num_val = min(wanted["val"], len(shuffled))
@@ -186,13 +296,6 @@ def split_folders(root: Path) -> dict[str, Path | None]:
     return {split: next((root / n for n in SPLIT_FOLDERS[split] if (root / n).is_dir()), None) for split in SPLITS}
 
 
-def list_items(directory: Path, source: str) -> list[Path]:
-    """Sorted AV1 CSV files, or AV2 scenario directories (those holding a scenario parquet)."""
-    if source == "av1":
-        return sorted(directory.rglob("*.csv"))
-    return sorted({path.parent for path in directory.rglob("scenario_*.parquet")})
-
-
 def _map_fingerprint(cfg: DataConfig, digests: FileDigests) -> list[list]:
     """The map files as part of the cache key: a different map is a different dataset."""
     if not Path(cfg.map_root).is_dir():
@@ -206,31 +309,8 @@ def _map_fingerprint(cfg: DataConfig, digests: FileDigests) -> list[list]:
     return fingerprint
 
 
-def _check_dt(cfg: DataConfig) -> None:
-    if not math.isclose(cfg.dt, SOURCE_DT[cfg.name]):
-        raise ConfigError(f"config key 'data.dt' = {cfg.dt!r} must be {SOURCE_DT[cfg.name]} for {cfg.name} (10 Hz)")
-
-
-def _generate(cfg: DataConfig, progress: bool) -> dict[str, list[Scene]]:
-    # imported on use: the generator is the synthetic source's own dependency
-    from hybrid.data.synthetic.generate import generate_scenes
-
-    return {
-        split: generate_scenes(
-            cfg.synthetic,
-            cfg.num_observed,
-            cfg.num_future,
-            cfg.dt,
-            split_seed(cfg.seed, split),
-            getattr(cfg, f"num_{split}"),
-            progress,
-        )
-        for split in SPLITS
-    }
-
-
 def _load_one(
-    source: str,
+    source: FileSource,
     num_observed: int,
     num_future: int,
     map_root: str | None,
@@ -239,13 +319,8 @@ def _load_one(
     require_future: bool,
 ) -> Scene | DataError:
     """Parse one item; a DataError is returned, not raised, so the caller decides to skip or stop."""
-    if source == "av1":
-        loader = load_av1_csv
-    else:
-        # imported on use: av2 is an optional extra that only this source needs
-        from hybrid.data.argoverse2 import load_av2_scenario as loader
     try:
-        scene = loader(path, num_observed, num_future, require_future=require_future)
+        scene = source.load(path, num_observed, num_future, require_future=require_future)
         return add_av1_map(scene, map_root, map_radius) if map_root else scene
     except DataError as error:
         return error
@@ -257,7 +332,9 @@ def _parse(
     """Parse every item and `add(split, scene)` it, in file order, in `num_workers` processes; honour
     `skip_invalid`. Each scene is handed over as it arrives, so the caller decides what stays in memory."""
     jobs = [(split, path) for split, paths in items.items() for path in paths]
-    load = functools.partial(_load_one, cfg.name, cfg.num_observed, cfg.num_future, cfg.map_root, cfg.map_radius)
+    load = functools.partial(
+        _load_one, SOURCES[cfg.name](), cfg.num_observed, cfg.num_future, cfg.map_root, cfg.map_radius
+    )
     workers = cfg.num_workers if cfg.num_workers > 1 and len(jobs) > 1 else 1
     skipped = SkipReport()
     label = f"data: parsing {cfg.name} ({workers} worker{'s' if workers > 1 else ''})"
@@ -311,9 +388,11 @@ def load_prediction_scenes(cfg: DataConfig, progress: bool = True) -> tuple[list
     Unlike `load_splits` this takes all of them (no `data.num_test` cap, a leaderboard file needs
     every sequence) and caches nothing: prediction reads each file once. Files may lack the future.
     """
-    if cfg.name == "synthetic":
-        raise ConfigError("config key 'data.name' = 'synthetic': prediction files are for data=av1 or data=av2")
-    _check_dt(cfg)
+    source = SOURCES[cfg.name]()
+    if not source.reads_files:
+        readers = " or ".join(f"data={name}" for name, entry in SOURCES.items() if entry.reads_files)
+        raise ConfigError(f"config key 'data.name' = {cfg.name!r}: prediction files are for {readers}")
+    source.check_dt(cfg)
     root = Path(cfg.root)
     if not root.is_dir():
         raise ConfigError(f"config key 'data.root' = {cfg.root!r} is not a directory")
@@ -324,7 +403,7 @@ def load_prediction_scenes(cfg: DataConfig, progress: bool = True) -> tuple[list
                 f"config key 'data.root' = {cfg.root!r} has split folders but no test folder {SPLIT_FOLDERS['test']}"
             )
         root = folders["test"]
-    items = list_items(root, cfg.name)
+    items = source.list_items(root)
     if not items:
         raise ConfigError(f"config key 'data.root' = {cfg.root!r}: {root} holds no {cfg.name} scenarios")
     scenes: list[Scene] = []
