@@ -15,18 +15,6 @@ from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, Tr
 from hybrid.validation import check_choice, check_range
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
-ROWS = (
-    "cv",
-    "lane_follow",
-    "dl",
-    "dl_spline",
-    "dl_nocalib_spline",
-    "dl_tracker",
-    "hybrid",
-    "rl",
-    "spline",
-    "tracker",
-)
 
 
 @dataclass
@@ -35,9 +23,7 @@ class StageConfig:
     rows: list[str] = field(default_factory=lambda: ["cv", "lane_follow"])  # predictors evaluated, one run each
 
     def __post_init__(self) -> None:
-        check_choice("stage.name", self.name, STAGES)
-        for row in self.rows:
-            check_choice("stage.rows[*]", row, ROWS)
+        check_choice("stage.name", self.name, STAGES)  # the rows are checked by `to_config`
 
 
 @dataclass
@@ -91,5 +77,12 @@ def register_configs() -> None:
 
 
 def to_config(cfg: DictConfig) -> Config:
-    """Resolve and validate: range and choice errors surface here, naming the key."""
-    return OmegaConf.to_object(cfg)  # type: ignore[return-value]
+    """Resolve and validate: range and choice errors surface here, naming the key. `stage.rows` is checked
+    against the stages' row registry here, not in StageConfig: that module imports this one, and the
+    dataclasses are already built when it is first imported (`register_configs`)."""
+    from hybrid.stages import ROWS
+
+    config: Config = OmegaConf.to_object(cfg)  # type: ignore[assignment]
+    for row in config.stage.rows:
+        ROWS.check(row)
+    return config

@@ -10,7 +10,7 @@ import dataclasses
 import logging
 import shutil
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -28,6 +28,7 @@ from hybrid.eval.metrics import goal_reach_rate
 from hybrid.eval.prediction import KeyPositions, Prediction
 from hybrid.files import atomic_write, file_lock
 from hybrid.hashing import code_hash, config_hash
+from hybrid.registry import Registry
 from hybrid.rl.config import EnvConfig
 from hybrid.rl.policy import POLICIES
 from hybrid.rl.rollout import RLPredictor, TrackerPredictor
@@ -68,6 +69,10 @@ def rl_output_dir(cfg: Config) -> Path:
         cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, tracker, cfg.seed, code_hash(*RL_STAGE_MODULES)
     )
     return Path(cfg.work_dir) / "rl" / key[:KEY_LENGTH]
+
+
+# the rows `stage.rows` may name, each a StageRunner method that runs and logs it (a new row is one more method)
+ROWS: Registry[Callable[[StageRunner], None]] = Registry("stage.rows[*]")
 
 
 class StageRunner:
@@ -115,7 +120,7 @@ class StageRunner:
                     log.info("row %s: a finished run with the same config exists; skipping", name)
                     self.results[name] = finished
                     continue
-                getattr(self, f"_row_{kind}")()
+                ROWS[kind](self)
         return self.results
 
     def _finished_row(self, name: str) -> dict[str, float] | None:
@@ -150,15 +155,18 @@ class StageRunner:
             return self._rl_row_name()
         return kind
 
+    @ROWS.register("cv")
     def _row_cv(self) -> None:
         with self._row_run("cv") as run:
             self._evaluate(run, "cv", ConstantVelocityPredictor(num_modes=self.cfg.model.num_modes).predict(self.val))
 
+    @ROWS.register("lane_follow")
     def _row_lane_follow(self) -> None:
         with self._row_run("lane_follow") as run:
             predictor = LaneFollowingPredictor(num_modes=self.cfg.model.num_modes)
             self._evaluate(run, "lane_follow", predictor.predict(self.val))
 
+    @ROWS.register("dl")
     def _row_dl(self) -> None:
         row = self._dl_row_name()
         with self._row_run(row) as run:
@@ -169,9 +177,11 @@ class StageRunner:
                 self._key_positions(predictor, run, "test")
                 self._evaluate(run, row, predictor.predict(self.test), split="test")
 
+    @ROWS.register("dl_spline")
     def _row_dl_spline(self) -> None:
         self._dl_keys_spline("dl_spline", calibrated=True)
 
+    @ROWS.register("dl_nocalib_spline")
     def _row_dl_nocalib_spline(self) -> None:
         self._dl_keys_spline("dl_nocalib_spline", calibrated=False)
 
@@ -185,6 +195,7 @@ class StageRunner:
                     prediction = SplinePredictor(keys, calibrated=calibrated).predict(scenes)
                     self._evaluate(run, row, prediction, split=split)
 
+    @ROWS.register("dl_tracker")
     def _row_dl_tracker(self) -> None:
         with self._row_run("dl_tracker") as run:
             keys = self._key_positions(self._dl_predictor(run), run)
@@ -194,6 +205,7 @@ class StageRunner:
             extra = {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
             self._evaluate(run, "dl_tracker", rollout.prediction(), extra)
 
+    @ROWS.register("tracker")
     def _row_tracker(self) -> None:
         with self._row_run("tracker") as run:
             keys = self._ground_truth_keys()
@@ -216,6 +228,7 @@ class StageRunner:
         cfg = self.cfg
         return TrackerPredictor(cfg.tracker, self._tracker_env(), cfg.reward, cfg.rl)
 
+    @ROWS.register("rl")
     def _row_rl(self) -> None:
         row = self._rl_row_name()
         with self._row_run(row) as run:
@@ -237,6 +250,7 @@ class StageRunner:
             self._evaluate(run, row, rollout.prediction(), extra)
             self._record(run, keys, rollout, dl_prediction=None)
 
+    @ROWS.register("spline")
     def _row_spline(self) -> None:
         with self._row_run("spline") as run:
             keys = self._ground_truth_keys()
@@ -244,6 +258,7 @@ class StageRunner:
             extra = {"val_goal_reach_rate": self._goal_reach(prediction.trajectories, keys)}
             self._evaluate(run, "spline", prediction, extra)
 
+    @ROWS.register("hybrid")
     def _row_hybrid(self) -> None:
         with self._row_run("hybrid") as run:
             dl = self._dl_predictor(run)
