@@ -81,7 +81,8 @@ def test_rows_set_what_the_table_varies():
         assert (residual.policy.name, residual.policy.action, residual.env.kinematics) == (name, "residual", True)
         assert (residual.reward.goal_form, residual.reward.goal_sigma, residual.row_name) == ("spline", 0.5, row)
     assert to_config(_compose("row=transformer_kin")).policy.action == "direct"  # the paper's stays as printed
-    assert to_config(_compose("row=dir_attr_type_stack")).model.heterogeneity == "dir_attr_type_stack"
+    for row in ("none", "type_attr", "dir_attr_type_stack", "type_attr_dir_stack"):
+        assert to_config(_compose(f"row={row}")).model.heterogeneity == row
 
 
 @pytest.mark.parametrize(
@@ -128,7 +129,8 @@ def test_ablations_are_sweeps(ablation, stage, params):
     ("override", "message"),
     [
         ("reward.alpha=1.5", "reward.alpha"),
-        ("model.heterogeneity=bogus", "model.heterogeneity"),
+        ("model.attribute=bogus", "model.attribute"),
+        ("model.stack=bogus", "model.stack"),
         ("data.num_observed=1", "data.num_observed"),
         ("stage.rows=[cv,nonsense]", "stage.rows"),
         ("policy.name=lstm", "policy.name"),

@@ -1,5 +1,8 @@
-# The heterogeneous graph Transformer of the DL stage (hybrid/dl). Table 2 sweeps `heterogeneity`.
-heterogeneity: type_attr_dir_stack
+# The heterogeneous graph Transformer of the DL stage (hybrid/dl). Table 2 sweeps the heterogeneity, two groupings of
+# the local graph's sources (hybrid/dl/local_encoder.py: type, dir or none): the attribute appended to each source and
+# the classes the attention blocks are stacked per; conf/row/ names the four combinations of Table 2.
+attribute: type
+stack: dir
 dim: 64
 num_modes: 6
 local_radius: 50.0

@@ -1,5 +1,6 @@
 # @package _global_
-# Table 2 row: model.heterogeneity=dir_attr_type_stack.
+# Table 2 row: model.attribute=dir, model.stack=type (hybrid/dl/local_encoder.py).
 row_name: dir_attr_type_stack
 model:
-  heterogeneity: dir_attr_type_stack
+  attribute: dir
+  stack: type

@@ -1,5 +1,6 @@
 # @package _global_
-# Table 2 row: model.heterogeneity=none.
+# Table 2 row: model.attribute=none, model.stack=none (hybrid/dl/local_encoder.py).
 row_name: none
 model:
-  heterogeneity: none
+  attribute: none
+  stack: none

@@ -1,5 +1,6 @@
 # @package _global_
-# Table 2 row: model.heterogeneity=type_attr.
+# Table 2 row: model.attribute=type, model.stack=none (hybrid/dl/local_encoder.py).
 row_name: type_attr
 model:
-  heterogeneity: type_attr
+  attribute: type
+  stack: none

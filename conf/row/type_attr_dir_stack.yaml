@@ -1,5 +1,6 @@
 # @package _global_
-# Table 2 row: model.heterogeneity=type_attr_dir_stack.
+# Table 2 row: model.attribute=type, model.stack=dir (hybrid/dl/local_encoder.py).
 row_name: type_attr_dir_stack
 model:
-  heterogeneity: type_attr_dir_stack
+  attribute: type
+  stack: dir

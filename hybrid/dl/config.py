@@ -4,16 +4,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from hybrid.dl.local_encoder import GROUPINGS, NO_GROUPING
 from hybrid.validation import ConfigError, check_choice, check_range
 
-HETEROGENEITY = ("none", "type_attr", "dir_attr_type_stack", "type_attr_dir_stack")
 WINNER_CRITERIA = ("endpoint", "ade")
 MODE_TARGETS = ("soft", "hard")
 
 
 @dataclass
 class ModelConfig:
-    heterogeneity: str = "type_attr_dir_stack"  # the paper's Table 2 rows
+    # the local graph's heterogeneity (Table 2), two independent groupings of hybrid.dl.local_encoder.GROUPINGS
+    # (type: Lane/Agent, dir: L/R/F/B) or none: the one-hot appended to every source, and the classes the
+    # attention blocks are stacked per (the paper's: type, dir)
+    attribute: str = "type"
+    stack: str = "dir"
     dim: int = 64
     num_heads: int = 8
     num_modes: int = 6
@@ -32,7 +36,8 @@ class ModelConfig:
     calibration_heading_tolerance: float = 60.0  # degrees, a lane counts when its direction is this close
 
     def __post_init__(self) -> None:
-        check_choice("model.heterogeneity", self.heterogeneity, HETEROGENEITY)
+        for key in ("attribute", "stack"):
+            check_choice(f"model.{key}", getattr(self, key), (NO_GROUPING, *GROUPINGS.names()))
         check_range("model.dim", self.dim, 8, 1024)
         check_range("model.num_heads", self.num_heads, 1, self.dim)
         if self.dim % self.num_heads:
@@ -54,6 +59,13 @@ class ModelConfig:
         check_range("model.min_scale", self.min_scale, 1e-6, 1.0)
         check_range("model.calibration_lane_distance", self.calibration_lane_distance, 0.0)
         check_range("model.calibration_heading_tolerance", self.calibration_heading_tolerance, 0.0, 180.0)
+
+    @property
+    def heterogeneity(self) -> str:
+        """The combination's Table 2 name: `<attribute>_attr`, `<stack>_stack`, both joined, or `none`."""
+        parts = [f"{self.attribute}_attr"] * (self.attribute != NO_GROUPING)
+        parts += [f"{self.stack}_stack"] * (self.stack != NO_GROUPING)
+        return "_".join(parts) or NO_GROUPING
 
 
 @dataclass

@@ -1,20 +1,26 @@
-"""The local heterogeneous graph around every agent and the four Table 2 ways of encoding it.
+"""The local heterogeneous graph around every agent and the ways of encoding its heterogeneity (Table 2).
 
 Nodes are agents (temporal embeddings) and lane segments (linear embeddings in the centre frame);
-edge features are a pose MLP in the centre frame. `heterogeneity` picks the Table 2 row:
+edge features are a pose MLP in the centre frame. Heterogeneity is two independent settings, each a
+`Grouping` of the sources registered in `GROUPINGS` (or `none`): `model.attribute`, whose one-hot class is
+appended to every source, and `model.stack`, whose classes get one attention block each. The Table 2 rows
+are four named combinations (`conf/row/`, named by `ModelConfig.heterogeneity`):
 
-| variant               | attribute appended to the source | attention blocks stacked per |
+| row                   | attribute appended to the source | attention blocks stacked per |
 |-----------------------|----------------------------------|------------------------------|
 | `none`                | -                                | - (one block over all)       |
-| `type_attr`           | Lane/Agent one-hot               | - (one block over all)       |
-| `dir_attr_type_stack` | L/R/F/B one-hot                  | node type: Lane, Agent       |
-| `type_attr_dir_stack` | Lane/Agent one-hot               | direction: L, R, F, B        |
+| `type_attr`           | `type`: Lane/Agent one-hot       | - (one block over all)       |
+| `dir_attr_type_stack` | `dir`: L/R/F/B one-hot           | `type`: Lane, Agent          |
+| `type_attr_dir_stack` | `type`: Lane/Agent one-hot       | `dir`: L, R, F, B            |
+
+A new grouping is a `Grouping` subclass registered in `GROUPINGS`, plus a row yaml naming it.
 """
 
 from __future__ import annotations
 
 import math
 from enum import IntEnum
+from typing import ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -22,6 +28,9 @@ from torch import nn
 
 from hybrid.dl.attention import AggregationLayer
 from hybrid.dl.embedding import LaneEmbedding, PoseEmbedding
+from hybrid.registry import Registry
+
+NO_GROUPING = "none"  # `model.attribute` / `model.stack`: no attribute appended, one block over all sources
 
 
 class Direction(IntEnum):
@@ -38,13 +47,19 @@ class NodeType(IntEnum):
     LANE = 1
 
 
-_ATTRIBUTE_WIDTH = {
-    "none": 0,
-    "type_attr": len(NodeType),
-    "dir_attr_type_stack": len(Direction),
-    "type_attr_dir_stack": len(NodeType),
-}
-_NUM_STACKED = {"none": 1, "type_attr": 1, "dir_attr_type_stack": len(NodeType), "type_attr_dir_stack": len(Direction)}
+class Grouping:
+    """A way to class the sources of the local graph (agents first, then lanes, along S)."""
+
+    num_classes: ClassVar[int]
+    label: ClassVar[str]  # its classes as Table 2's labels print them, e.g. "L/R/F/B"
+
+    @staticmethod
+    def classes(poses: torch.Tensor, num_agents: int) -> torch.Tensor:
+        """The class `[N, S]` of each source, from its pose `[N, S, 4]` in the centre frame."""
+        raise NotImplementedError
+
+
+GROUPINGS: Registry[type[Grouping]] = Registry("model.attribute")
 
 
 def direction_class(relative_position: torch.Tensor) -> torch.Tensor:
@@ -58,20 +73,49 @@ def direction_class(relative_position: torch.Tensor) -> torch.Tensor:
     return direction
 
 
+@GROUPINGS.register("type")
+class NodeTypes(Grouping):
+    """Agent or lane segment (the paper's node types)."""
+
+    num_classes = len(NodeType)
+    label = "Lane/Agent"
+
+    @staticmethod
+    def classes(poses: torch.Tensor, num_agents: int) -> torch.Tensor:
+        node_type = torch.full(poses.shape[:2], int(NodeType.LANE), dtype=torch.long, device=poses.device)
+        node_type[:, :num_agents] = int(NodeType.AGENT)
+        return node_type
+
+
+@GROUPINGS.register("dir")
+class Directions(Grouping):
+    """The source's quadrant around the centre agent's heading (the paper's directions)."""
+
+    num_classes = len(Direction)
+    label = "L/R/F/B"
+
+    @staticmethod
+    def classes(poses: torch.Tensor, num_agents: int) -> torch.Tensor:
+        return direction_class(poses[..., :2])
+
+
+def grouping(name: str) -> type[Grouping] | None:
+    """The registered grouping `name`, None for `none`."""
+    return None if name == NO_GROUPING else GROUPINGS[name]
+
+
 class LocalEncoder(nn.Module):
     """Updates every agent from its local agents and lane segments (eqs. 1 and 2)."""
 
-    def __init__(self, dim: int, num_heads: int, num_layers: int, heterogeneity: str, dropout: float) -> None:
+    def __init__(self, dim: int, num_heads: int, num_layers: int, attribute: str, stack: str, dropout: float) -> None:
         super().__init__()
-        if heterogeneity not in _NUM_STACKED:
-            raise ValueError(f"unknown heterogeneity {heterogeneity!r}; expected one of {list(_NUM_STACKED)}")
-        self.heterogeneity = heterogeneity
+        self.attribute, self.stack = grouping(attribute), grouping(stack)
         self.lane_embedding = LaneEmbedding(dim)
         self.edge_embedding = PoseEmbedding(dim)
-        source_dim = 2 * dim + _ATTRIBUTE_WIDTH[heterogeneity]
+        source_dim = 2 * dim + (self.attribute.num_classes if self.attribute is not None else 0)
+        num_stacked = self.stack.num_classes if self.stack is not None else 1
         self.layers = nn.ModuleList(
-            AggregationLayer(dim, source_dim, _NUM_STACKED[heterogeneity], num_heads, dropout)
-            for _ in range(num_layers)
+            AggregationLayer(dim, source_dim, num_stacked, num_heads, dropout) for _ in range(num_layers)
         )
 
     def forward(
@@ -97,25 +141,15 @@ class LocalEncoder(nn.Module):
         return centre
 
     def _attributes(self, poses: torch.Tensor, num_agents: int) -> list[torch.Tensor]:
-        """The one-hot appended to each source `[N, S, W]` (an empty list when the variant appends none)."""
-        if self.heterogeneity == "none":
+        """The one-hot appended to each source `[N, S, W]` (an empty list without an attribute)."""
+        if self.attribute is None:
             return []
-        if self.heterogeneity == "dir_attr_type_stack":
-            return [F.one_hot(direction_class(poses[..., :2]), len(Direction)).to(poses.dtype)]
-        return [F.one_hot(self._node_types(poses, num_agents), len(NodeType)).to(poses.dtype)]
-
-    @staticmethod
-    def _node_types(poses: torch.Tensor, num_agents: int) -> torch.Tensor:
-        node_type = torch.full(poses.shape[:2], int(NodeType.LANE), dtype=torch.long, device=poses.device)
-        node_type[:, :num_agents] = int(NodeType.AGENT)
-        return node_type
+        classes = self.attribute.classes(poses, num_agents)
+        return [F.one_hot(classes, self.attribute.num_classes).to(poses.dtype)]
 
     def _membership(self, poses: torch.Tensor, mask: torch.Tensor, num_agents: int) -> torch.Tensor:
-        """Which stacked type each source belongs to: `[N, S, G]`, all False for padding."""
-        if self.heterogeneity == "dir_attr_type_stack":
-            classes, num_classes = self._node_types(poses, num_agents), len(NodeType)
-        elif self.heterogeneity == "type_attr_dir_stack":
-            classes, num_classes = direction_class(poses[..., :2]), len(Direction)
-        else:
+        """Which stacked class each source belongs to: `[N, S, G]`, all False for padding."""
+        if self.stack is None:
             return mask[..., None]
-        return mask[..., None] & (classes[..., None] == torch.arange(num_classes, device=mask.device))
+        classes = self.stack.classes(poses, num_agents)
+        return mask[..., None] & (classes[..., None] == torch.arange(self.stack.num_classes, device=mask.device))

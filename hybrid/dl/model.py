@@ -33,7 +33,7 @@ class HeteroGraphTransformer(nn.Module):
         self.cfg = cfg
         self.temporal = TemporalEncoder(cfg.dim, cfg.num_heads, cfg.num_temporal_layers, cfg.num_observed, cfg.dropout)
         self.agent_type = AgentTypeEmbedding(cfg.dim)
-        self.local = LocalEncoder(cfg.dim, cfg.num_heads, cfg.num_local_layers, cfg.heterogeneity, cfg.dropout)
+        self.local = LocalEncoder(cfg.dim, cfg.num_heads, cfg.num_local_layers, cfg.attribute, cfg.stack, cfg.dropout)
         self.global_interactor = GlobalInteractor(cfg.dim, cfg.num_heads, cfg.num_global_layers, cfg.dropout)
         self.decoder = MLPDecoder(cfg.dim, cfg.num_modes, cfg.num_future, cfg.min_scale)
         self.register_buffer("mode_speed_factors", torch.linspace(0.5, 1.3, cfg.num_modes), persistent=False)

@@ -7,14 +7,24 @@ from dl_scenes import make_scene, transform_scene
 
 from hybrid.data.features import Batch, collate, featurise
 from hybrid.dl.attention import TypedAttention
-from hybrid.dl.config import HETEROGENEITY, ModelConfig
+from hybrid.dl.config import ModelConfig
 from hybrid.dl.local_encoder import Direction, direction_class
 from hybrid.dl.model import HeteroGraphTransformer
+
+# the Table 2 rows (conf/row/): (model.attribute, model.stack) by name
+HETEROGENEITY = {
+    "none": ("none", "none"),
+    "type_attr": ("type", "none"),
+    "dir_attr_type_stack": ("dir", "type"),
+    "type_attr_dir_stack": ("type", "dir"),
+}
 
 
 def build(heterogeneity: str = "type_attr_dir_stack", seed: int = 0, **overrides) -> HeteroGraphTransformer:
     torch.manual_seed(seed)
-    cfg = ModelConfig(heterogeneity=heterogeneity, num_temporal_layers=1, num_global_layers=1, **overrides)
+    attribute, stack = HETEROGENEITY[heterogeneity]
+    cfg = ModelConfig(attribute=attribute, stack=stack, num_temporal_layers=1, num_global_layers=1, **overrides)
+    assert cfg.heterogeneity == heterogeneity
     return HeteroGraphTransformer(cfg).eval()
 
 
