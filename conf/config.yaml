@@ -20,6 +20,12 @@ defaults:
   - override hydra/job_logging: default
   - _self_
 
+# settings two stages share, each set once in its own group and referenced here (hybrid.config.Config checks them)
+trainer:
+  miss_threshold: ${eval.miss_threshold}  # the DL stage's val_MR is the evaluation's MR (conf/eval/)
+rl:
+  key_steps: ${model.key_steps}  # the RL stage drives to the key positions the DL stage predicts (conf/model/)
+
 seed: 0
 # torch intra-op threads of the whole process (DL and RL), set once by each entry point (hybrid/runtime.py)
 num_threads: 2

@@ -12,7 +12,7 @@ from hybrid.data.config import DataConfig
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.eval.config import EvalConfig
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
-from hybrid.validation import check_choice, check_range
+from hybrid.validation import ConfigError, check_choice, check_range
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
 
@@ -69,6 +69,17 @@ class Config:
     def __post_init__(self) -> None:
         check_range("seed", self.seed, 0, 2**31 - 1)
         check_range("num_threads", self.num_threads, 1, 256)
+        # one fact each, referenced from conf/config.yaml: an override of the referencing key alone fails here
+        if self.trainer.miss_threshold != self.eval.miss_threshold:
+            raise ConfigError(
+                f"config key 'trainer.miss_threshold' = {self.trainer.miss_threshold} must equal eval.miss_threshold "
+                f"= {self.eval.miss_threshold} (the DL stage's val_MR is the evaluation's MR): set eval.miss_threshold"
+            )
+        if self.stage.name == "hybrid" and self.rl.key_steps != self.model.key_steps:
+            raise ConfigError(
+                f"config key 'rl.key_steps' = {self.rl.key_steps} must equal model.key_steps = {self.model.key_steps} "
+                "in stage=hybrid (the RL stage drives to the DL stage's key positions): set model.key_steps"
+            )
 
 
 def register_configs() -> None:

@@ -4,7 +4,6 @@ gamma: 0.95
 gae_lambda: 0.97
 clip_range: 0.2
 learning_rate: 1.0e-4
-key_steps: ${model.key_steps}
 device: cpu
 # lean: our own minibatch loop (hybrid/rl/ppo.py, the same math as SB3's PPO.train, less Python) | sb3: SB3's
 update: lean

@@ -77,7 +77,7 @@ class TrainerConfig:
     warmup_fraction: float = 0.05  # share of the optimizer steps with a linear warm-up before the cosine decay
     winner_criterion: str = "endpoint"  # best mode for the WTA regression: "endpoint" (FDE) or "ade"
     mode_target: str = "soft"  # mode classification target: HiVT's soft target or the hard winner
-    miss_threshold: float = 2.0  # m, for val_MR (same meaning as eval.miss_threshold)
+    miss_threshold: float = 2.0  # m, for val_MR: eval.miss_threshold, referenced by conf/config.yaml
     accelerator: str = "cpu"
     devices: int = 1
     strategy: str = "auto"

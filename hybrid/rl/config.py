@@ -156,7 +156,8 @@ class RLConfig:
     interaction_radius: float = 10.0  # m, between key positions of the same step
     lane_radius: float = 3.0  # m, a position farther than this from every centerline has no lane
     lane_heading_tolerance: float = 90.0  # degrees, a lane counts when its direction is this close
-    key_steps: list[int] = field(default_factory=lambda: [10, 20, 30])  # 1-based future steps of the goals
+    # 1-based future steps of the goals: model.key_steps, referenced by conf/config.yaml (stage=hybrid needs both equal)
+    key_steps: list[int] = field(default_factory=lambda: [10, 20, 30])
     num_envs: int = 16  # simultaneously simulated agents (buffer = n_steps * num_envs; paper 512 * 16)
     total_timesteps: int = 200_000
     n_steps: int = 512
