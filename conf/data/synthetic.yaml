@@ -1,6 +1,3 @@
-# The embedded default: generated maps and traffic (hybrid/data/synthetic). Counts are set by the profile.
+# The embedded default: generated maps and traffic (hybrid/data/synthetic, knobs in data.synthetic). Counts are set
+# by the profile, the horizon is DataConfig's default.
 name: synthetic
-root: null
-num_observed: 20
-num_future: 30
-dt: 0.1

@@ -5,7 +5,6 @@ attribute: type
 stack: dir
 dim: 64
 num_modes: 6
-local_radius: 50.0
-key_steps: [10, 20, 30]
+key_steps: [10, 20, 30]  # also the RL stage's goals (rl.key_steps, conf/config.yaml)
 num_observed: ${data.num_observed}
 num_future: ${data.num_future}
