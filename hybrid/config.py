@@ -8,25 +8,13 @@ from dataclasses import dataclass, field
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from hybrid.core.validation import check_choice, check_range
+from hybrid.core.validation import ConfigError, check_choice, check_range
 from hybrid.data.config import DataConfig
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.eval.config import EvalConfig
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
-ROWS = (
-    "cv",
-    "lane_follow",
-    "dl",
-    "dl_spline",
-    "dl_nocalib_spline",
-    "dl_tracker",
-    "hybrid",
-    "rl",
-    "spline",
-    "tracker",
-)
 
 
 @dataclass
@@ -35,9 +23,7 @@ class StageConfig:
     rows: list[str] = field(default_factory=lambda: ["cv", "lane_follow"])  # predictors evaluated, one run each
 
     def __post_init__(self) -> None:
-        check_choice("stage.name", self.name, STAGES)
-        for row in self.rows:
-            check_choice("stage.rows[*]", row, ROWS)
+        check_choice("stage.name", self.name, STAGES)  # the rows are checked by `to_config`
 
 
 @dataclass
@@ -83,6 +69,17 @@ class Config:
     def __post_init__(self) -> None:
         check_range("seed", self.seed, 0, 2**31 - 1)
         check_range("num_threads", self.num_threads, 1, 256)
+        # one fact each, referenced from conf/config.yaml: an override of the referencing key alone fails here
+        if self.trainer.miss_threshold != self.eval.miss_threshold:
+            raise ConfigError(
+                f"config key 'trainer.miss_threshold' = {self.trainer.miss_threshold} must equal eval.miss_threshold "
+                f"= {self.eval.miss_threshold} (the DL stage's val_MR is the evaluation's MR): set eval.miss_threshold"
+            )
+        if self.stage.name == "hybrid" and self.rl.key_steps != self.model.key_steps:
+            raise ConfigError(
+                f"config key 'rl.key_steps' = {self.rl.key_steps} must equal model.key_steps = {self.model.key_steps} "
+                "in stage=hybrid (the RL stage drives to the DL stage's key positions): set model.key_steps"
+            )
 
 
 def register_configs() -> None:
@@ -91,5 +88,12 @@ def register_configs() -> None:
 
 
 def to_config(cfg: DictConfig) -> Config:
-    """Resolve and validate: range and choice errors surface here, naming the key."""
-    return OmegaConf.to_object(cfg)  # type: ignore[return-value]
+    """Resolve and validate: range and choice errors surface here, naming the key. `stage.rows` is checked
+    against the stages' row registry here, not in StageConfig: that module imports this one, and the
+    dataclasses are already built when it is first imported (`register_configs`)."""
+    from hybrid.stages import ROWS
+
+    config: Config = OmegaConf.to_object(cfg)  # type: ignore[assignment]
+    for row in config.stage.rows:
+        ROWS.check(row)
+    return config

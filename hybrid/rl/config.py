@@ -9,7 +9,7 @@ from hybrid.core.validation import ConfigError, check_choice, check_range
 
 @dataclass
 class PolicyConfig:
-    name: str = "transformer"  # transformer | mlp
+    name: str = "transformer"  # a policy registered in hybrid.rl.policy.POLICIES: transformer | mlp
     dim: int = 64
     num_heads: int = 4
     num_encoder_layers: int = 2
@@ -34,7 +34,9 @@ class PolicyConfig:
     residual_scale: float = 0.3  # residual: the correction's bound, as a share of the env's action bounds
 
     def __post_init__(self) -> None:
-        check_choice("policy.name", self.name, ("transformer", "mlp"))
+        from hybrid.rl.policy import POLICIES  # imported on use: the policies' module imports this one
+
+        POLICIES.check(self.name)
         check_choice("policy.action", self.action, ("direct", "residual"))
         check_range("policy.residual_scale", self.residual_scale, 0.0, 2.0)
         check_range("policy.dim", self.dim, 8, 1024)
@@ -154,7 +156,8 @@ class RLConfig:
     interaction_radius: float = 10.0  # m, between key positions of the same step
     lane_radius: float = 3.0  # m, a position farther than this from every centerline has no lane
     lane_heading_tolerance: float = 90.0  # degrees, a lane counts when its direction is this close
-    key_steps: list[int] = field(default_factory=lambda: [10, 20, 30])  # 1-based future steps of the goals
+    # 1-based future steps of the goals: model.key_steps, referenced by conf/config.yaml (stage=hybrid needs both equal)
+    key_steps: list[int] = field(default_factory=lambda: [10, 20, 30])
     num_envs: int = 16  # simultaneously simulated agents (buffer = n_steps * num_envs; paper 512 * 16)
     total_timesteps: int = 200_000
     n_steps: int = 512
