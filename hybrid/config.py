@@ -10,9 +10,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from hybrid.core.validation import ConfigError, check_choice, check_range
 from hybrid.data.config import DataConfig
+from hybrid.data.sources import check_source
 from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.eval.config import EvalConfig
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
+from hybrid.rl.policy import POLICIES
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
 
@@ -88,12 +90,11 @@ def register_configs() -> None:
 
 
 def to_config(cfg: DictConfig) -> Config:
-    """Resolve and validate: range and choice errors surface here, naming the key. `stage.rows` is checked
-    against the stages' row registry here, not in StageConfig: that module imports this one, and the
-    dataclasses are already built when it is first imported (`register_configs`)."""
-    from hybrid.stages import ROWS
-
+    """Resolve and validate: range and choice errors surface here, naming the key. The choices of the data
+    source and the policy are checked against their registries here, above the modules that define both (a
+    dataclass checking its own registry would import the module that imports it); `stage.rows` is checked by
+    `hybrid.stages.check_rows`, whose module imports this one."""
     config: Config = OmegaConf.to_object(cfg)  # type: ignore[assignment]
-    for row in config.stage.rows:
-        ROWS.check(row)
+    check_source(config.data)
+    POLICIES.check(config.policy.name)
     return config

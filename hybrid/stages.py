@@ -75,10 +75,18 @@ def rl_output_dir(cfg: Config) -> Path:
 ROWS: Registry[Callable[[StageRunner], None]] = Registry("stage.rows[*]")
 
 
+def check_rows(cfg: Config) -> None:
+    """Every `stage.rows` entry is a registered row: checked before a stage loads anything (not in `to_config`,
+    whose module this one imports)."""
+    for row in cfg.stage.rows:
+        ROWS.check(row)
+
+
 class StageRunner:
     """Runs the rows of one job's stage, logging each row as its own child run."""
 
     def __init__(self, cfg: Config, config_yaml: str, tracker: Tracker) -> None:
+        check_rows(cfg)
         self.cfg = cfg
         self.config_yaml = config_yaml
         self.tracker = tracker

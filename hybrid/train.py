@@ -14,7 +14,7 @@ from hybrid.config import Config, register_configs, to_config
 from hybrid.core.console import quiet_console
 from hybrid.core.errors import exit_on_user_error
 from hybrid.runtime import configure_threads
-from hybrid.stages import Results, dl_output_dir, run_stage
+from hybrid.stages import Results, check_rows, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import (
     HEADLINE_METRICS,
@@ -77,6 +77,7 @@ def parent_tags(config: Config) -> dict[str, str]:
 @exit_on_user_error("hybrid.train")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
+    check_rows(config)
     quiet_console()
     configure_threads(config.num_threads)  # the one place the process's thread count is set
     if ddp_worker_rank() > 0:

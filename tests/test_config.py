@@ -10,6 +10,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
 from hybrid.config import register_configs, to_config
+from hybrid.stages import check_rows
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 register_configs()
@@ -132,7 +133,6 @@ def test_ablations_are_sweeps(ablation, stage, params):
         ("model.attribute=bogus", "model.attribute"),
         ("model.stack=bogus", "model.stack"),
         ("data.num_observed=1", "data.num_observed"),
-        ("stage.rows=[cv,nonsense]", "stage.rows"),
         ("policy.name=lstm", "policy.name"),
         ("policy.action=teleport", "policy.action"),
         ("env.lookahead_steps=[5,1]", "env.lookahead_steps"),
@@ -142,6 +142,11 @@ def test_ablations_are_sweeps(ablation, stage, params):
 def test_bad_values_are_rejected_with_their_key(override, message):
     with pytest.raises(ValueError, match=message):
         to_config(_compose(override))
+
+
+def test_an_unknown_row_is_rejected_with_its_key_before_the_stage_runs():
+    with pytest.raises(ValueError, match=r"stage\.rows"):
+        check_rows(to_config(_compose("stage.rows=[cv,nonsense]")))
 
 
 def test_wrong_types_and_unknown_keys_are_rejected():

@@ -57,16 +57,6 @@ class DataConfig:
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
 
     def __post_init__(self) -> None:
-        from hybrid.data.sources import SOURCES  # imported on use: the sources' module imports this one
-
-        source = SOURCES[self.name]
-        if source.reads_files and not self.root:
-            raise ConfigError(f"config key 'data.root' must point at the {self.name} dataset (data={self.name})")
-        if self.map_root is not None and not source.takes_map_root:
-            takers = ", ".join(f"data={name}" for name, entry in SOURCES.items() if entry.takes_map_root)
-            raise ConfigError(
-                f"config key 'data.map_root' applies to {takers} only (data={self.name} brings its own maps)"
-            )
         check_range("data.map_radius", self.map_radius, 1.0, 500.0)
         check_range("data.num_observed", self.num_observed, 2, 200)
         check_range("data.num_future", self.num_future, 1, 200)

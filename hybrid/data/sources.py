@@ -190,6 +190,17 @@ class AV2Source(FileSource):
         return load_av2_scenario(path, num_observed, num_future, require_future=require_future)
 
 
+def check_source(cfg: DataConfig) -> None:
+    """`data.name` is a registered source, with a root when it reads files and a map root only where it takes
+    one: checked when the config is built (`hybrid.config.to_config`), here beside the registry."""
+    source = SOURCES[cfg.name]
+    if source.reads_files and not cfg.root:
+        raise ConfigError(f"config key 'data.root' must point at the {cfg.name} dataset (data={cfg.name})")
+    if cfg.map_root is not None and not source.takes_map_root:
+        takers = ", ".join(f"data={name}" for name, entry in SOURCES.items() if entry.takes_map_root)
+        raise ConfigError(f"config key 'data.map_root' applies to {takers} only (data={cfg.name} brings its own maps)")
+
+
 def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
     """Scenes of every split for `cfg`, from the cache when it matches, else built and cached."""
     source = SOURCES[cfg.name]()

@@ -34,9 +34,6 @@ class PolicyConfig:
     residual_scale: float = 0.3  # residual: the correction's bound, as a share of the env's action bounds
 
     def __post_init__(self) -> None:
-        from hybrid.rl.policy import POLICIES  # imported on use: the policies' module imports this one
-
-        POLICIES.check(self.name)
         check_choice("policy.action", self.action, ("direct", "residual"))
         check_range("policy.residual_scale", self.residual_scale, 0.0, 2.0)
         check_range("policy.dim", self.dim, 8, 1024)
