@@ -203,6 +203,7 @@ def check_source(cfg: DataConfig) -> None:
 
 def load_splits(cfg: DataConfig, progress: bool = True) -> LoadedData:
     """Scenes of every split for `cfg`, from the cache when it matches, else built and cached."""
+    check_source(cfg)  # a DataConfig built in code has not been through `to_config`
     source = SOURCES[cfg.name]()
     items, fingerprint = source.inputs(cfg)
     key = data_hash(cfg, fingerprint)

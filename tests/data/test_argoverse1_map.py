@@ -20,7 +20,7 @@ from hybrid.data.config import DataConfig
 from hybrid.data.errors import DataError
 from hybrid.data.geometry import NUM_LANE_POINTS, points_in_drivable_area
 from hybrid.data.scene import NO_LANE, TrafficLight, TurnDirection
-from hybrid.data.sources import load_splits
+from hybrid.data.sources import check_source, load_splits
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
 from hybrid.eval.config import EvalConfig
 from hybrid.eval.evaluate import evaluate
@@ -240,7 +240,7 @@ def test_lane_following_beats_constant_velocity_with_the_sample_maps(shared_data
 
 def test_map_config_errors_name_the_key(shared_data: Path, tmp_path: Path):
     with pytest.raises(ConfigError, match=r"data\.map_root"):
-        DataConfig(name="av2", root=str(tmp_path), map_root=str(tmp_path))
+        check_source(DataConfig(name="av2", root=str(tmp_path), map_root=str(tmp_path)))
     with pytest.raises(ConfigError, match=r"data\.map_radius"):
         DataConfig(name="av1", root=str(tmp_path), map_radius=0.0)
     with pytest.raises(ConfigError, match=r"data\.map_root.*not a directory"):
