@@ -140,8 +140,9 @@ class PerAgentEnv(gym.Env):
             position, pool.boundary_start[[r]], pool.boundary_end[[r]], pool.boundary_valid[[r]]
         )
         collision = rewards.collision_reward(np.minimum(to_agents, to_road), cfg)
-        own = rewards.total_reward(goal, smooth, collision, cfg)
-        info = {"goal": float(goal[0]), "smooth": float(smooth[0]), "collision": float(collision[0])}
+        terms = {"goal": goal, "smooth": smooth, "collision": collision}
+        own = rewards.total_reward(terms, cfg)
+        info = {name: float(values[0]) for name, values in terms.items()}
         return self._observe(), float(own[0]), self.t >= self.horizon, False, info
 
 
@@ -295,8 +296,9 @@ def evaluation_rollout(num_scenes: int, repeats: int) -> dict[str, float]:
                 seconds[name].append(time.perf_counter() - started)
             finally:
                 SubSceneVecEnv._select_boundary = window
-    same = np.array_equal(outputs["window"].trajectories, outputs["every_segment"].trajectories) and np.array_equal(
-        outputs["window"].reward_terms, outputs["every_segment"].reward_terms
+    near, full = outputs["window"], outputs["every_segment"]
+    same = np.array_equal(near.trajectories, full.trajectories) and all(
+        np.array_equal(near.reward_terms[name], full.reward_terms[name]) for name in near.reward_terms
     )
     if not same:
         raise AssertionError("the near-boundary window changed the rollout")

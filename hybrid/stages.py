@@ -29,6 +29,7 @@ from hybrid.eval.prediction import KeyPositions, Prediction
 from hybrid.files import atomic_write, file_lock
 from hybrid.hashing import code_hash, config_hash
 from hybrid.rl.config import EnvConfig
+from hybrid.rl.reward import total_reward
 from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
 from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state, run_name
@@ -397,9 +398,8 @@ class StageRunner:
             return
         best = np.argmax(keys.probabilities, axis=1)
         rows = np.arange(len(best))
-        terms = {name: rollout.reward_terms[rows, best, :, i] for i, name in enumerate(rollout.reward_names)}
-        r = self.cfg.reward
-        terms["total"] = r.w_goal * terms["goal"] + r.w_smooth * terms["smooth"] + r.w_collision * terms["collision"]
+        terms = {name: values[rows, best] for name, values in rollout.reward_terms.items()}
+        terms["total"] = total_reward(terms, self.cfg.reward)
         recorded = RecordedRollout(rollout.positions[rows, best], terms, rollout.group[rows, best])
         scenes = pick_scenes(self.val, self.cfg.tracking.rerun_scenes)
         path = record(self._artifact_dir(run) / "rollouts.rrd", self.val, scenes, dl_prediction, keys, recorded)
@@ -414,8 +414,8 @@ class StageRunner:
         if cfg.row_name:
             return cfg.row_name
         if cfg.tracking.ablation == "reward_weights":
-            r = cfg.reward
-            return f"w{r.w_goal:g}-{r.w_smooth:g}-{r.w_collision:g}_a{r.alpha:g}"
+            weights = "-".join(f"{weight:g}" for weight in cfg.reward.weights.values())
+            return f"w{weights}_a{cfg.reward.alpha:g}"
         policy = "transformer" if cfg.policy.name == "transformer" else "vanilla"
         return f"{policy}_kin" if cfg.env.kinematics else policy
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from hydra import compose, initialize_config_dir
@@ -10,6 +11,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
 from hybrid.config import register_configs, to_config
+from hybrid.stages import StageRunner
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 register_configs()
@@ -135,6 +137,8 @@ def test_ablations_are_sweeps(ablation, stage, params):
         ("policy.action=teleport", "policy.action"),
         ("env.lookahead_steps=[5,1]", "env.lookahead_steps"),
         ("reward.goal_form=bezier", "reward.goal_form"),
+        ("+reward.weights.speedd=0.1", r"reward\.weights.*'speedd'.*\['goal', 'smooth', 'collision'"),
+        ("reward.weights.collision=-1", r"reward\.weights\.collision"),
     ],
 )
 def test_bad_values_are_rejected_with_their_key(override, message):
@@ -152,3 +156,14 @@ def test_wrong_types_and_unknown_keys_are_rejected():
 def test_real_data_needs_a_root():
     with pytest.raises(Exception, match="root"):
         to_config(_compose("data=av1"))
+
+
+@pytest.mark.parametrize(
+    ("preset", "row"), [("accuracy", "w0.8-0.1-0.25_a0.6"), ("paper", "w0.6-0.1-0.5_a0.6"), ("safety", "w0.4-0.1-1_a0.6")]
+)
+def test_reward_presets_keep_the_row_names_of_the_committed_results(preset, row):
+    """`results/` and `reports/reward_weights.md` name the reward_weights rows so; the weights add in the paper's
+    order (goal, smooth, collision), the float order of the total."""
+    config = to_config(_compose("ablation=reward_weights", f"reward={preset}", "reward.alpha=0.6"))
+    assert list(config.reward.weights) == ["goal", "smooth", "collision"]
+    assert StageRunner._rl_row_name(SimpleNamespace(cfg=config)) == row

@@ -1,5 +1,6 @@
 # @package _global_
-# The reward weights (w1, w2, w3) around the paper's 0.6/0.1/0.5, crossed with the own-vs-mean mix α.
+# The reward weights (w1, w2, w3: the presets conf/reward/{accuracy,paper,safety}.yaml, each a
+# reward.weights.{goal,smooth,collision}) around the paper's 0.6/0.1/0.5, crossed with the own-vs-mean mix α.
 # Run: python -m hybrid.train -m ablation=reward_weights
 defaults:
   - override /stage: rl

@@ -1,8 +1,9 @@
 # R_total = w1·R_goal + w2·R_smooth + w3·R_collision (the weights: the paper's), mixed α·own + (1−α)·sub-scene mean
 # (Eq. 5's form). α = 0.6 is our choice: the paper gives α only in words ("a slight bias toward" the own reward).
-w_goal: 0.6
-w_smooth: 0.1
-w_collision: 0.5
+weights:  # reward.weights.<term>, by the names of hybrid/rl/reward.py TERMS
+  goal: 0.6
+  smooth: 0.1
+  collision: 0.5
 alpha: 0.6
 goal_form: interpolated  # the paper's printed form: key (README, "Deviations")
 # m, our choice: the paper prints the heat map as a standard normal, without a width in metres

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from hybrid.rl.reward import TERMS
 from hybrid.validation import ConfigError, check_choice, check_range
 
 
@@ -118,9 +119,9 @@ class TrackerConfig:
 
 @dataclass
 class RewardConfig:
-    w_goal: float = 0.6
-    w_smooth: float = 0.1
-    w_collision: float = 0.5
+    # weight of each reward term, by its name in hybrid/rl/reward.py `TERMS` (the paper's w1, w2, w3); the
+    # total adds them in this order, and a preset or `+reward.weights.<name>=w` adds to or overrides these
+    weights: dict[str, float] = field(default_factory=lambda: {"goal": 0.6, "smooth": 0.1, "collision": 0.5})
     alpha: float = 0.6  # own reward vs the sub-scene mean (our choice: the paper gives α only in words)
     # m, heat-map width, our choice (the paper prints a standard normal): the time-aware centre starts on the agent,
     # so it can be narrow (goal_form=key, the paper's form, needs ~5 m to shape the first steps toward a key 10 m away)
@@ -136,8 +137,11 @@ class RewardConfig:
     d_collision: float = 1.0  # m, minimum distance to another agent or to the road boundary
 
     def __post_init__(self) -> None:
-        for key in ("w_goal", "w_smooth", "w_collision"):
-            check_range(f"reward.{key}", getattr(self, key), 0.0)
+        if not self.weights:
+            raise ConfigError("config key 'reward.weights' needs at least one reward term")
+        for name, weight in self.weights.items():
+            check_choice("reward.weights", name, TERMS)
+            check_range(f"reward.weights.{name}", weight, 0.0)
         check_range("reward.alpha", self.alpha, 0.0, 1.0)
         check_range("reward.goal_sigma", self.goal_sigma, 1e-3)
         check_range("reward.key_step_bonus", self.key_step_bonus, 1.0)

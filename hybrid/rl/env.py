@@ -50,7 +50,6 @@ from hybrid.rl.tracker import KeyTracker
 MOTION_FEATURES = 13  # with one look-ahead step (env.lookahead_steps = [1]); 2 more per further step
 LANE_FEATURES = 7
 AGENT_FEATURES = 6
-REWARD_TERMS = ("goal", "smooth", "collision")
 # the road-boundary segments each slot can reach are re-selected every this many steps (`_select_boundary`)
 BOUNDARY_WINDOW_STEPS = 10
 _REACH_MARGIN = 0.5  # m, slack on the reach bound for float32 rounding
@@ -186,7 +185,8 @@ class SubSceneVecEnv(VecEnv):
     exactly once per episode. `state` (the vehicles after `t` steps) and `key_path` [S, H, 2] (where each
     agent should be after each step: linear in time from its start through its keys) are what
     `hybrid.rl.tracker.KeyTracker.act` reads. After each step `last_positions` [S, 2], `last_velocities` [S, 2] and
-    `last_terms` [S, 3] (goal, smooth, collision, before weighting) hold what happened, before any auto-reset.
+    `last_terms` (each term of `reward.weights` by name → [S], before weighting) hold what happened, before any
+    auto-reset; step infos and episode infos carry the same names.
     """
 
     render_mode = None
@@ -288,7 +288,7 @@ class SubSceneVecEnv(VecEnv):
             self.env_cfg,
         )
         self.t = 0
-        self.episode_terms = np.zeros((num_slots, len(REWARD_TERMS)), np.float64)
+        self.episode_terms = {name: np.zeros(num_slots, np.float64) for name in self.reward_cfg.weights}
         self.episode_return = np.zeros(num_slots, np.float64)
         self.episode_start = time.perf_counter()
 
@@ -381,19 +381,9 @@ class SubSceneVecEnv(VecEnv):
             "agents_mask": neighbor_valid.astype(np.float32),
         }
 
-    def _reward_terms(self) -> np.ndarray:
-        """[S, 3] goal, smooth and collision terms of the step that just ended (episode step `self.t`)."""
-        state = self.state
-        goal = rewards.goal_reward(
-            state.position, self.goal_centre[:, self.t - 1], self.is_key_step[self.t - 1], self.reward_cfg
-        )
-        smooth = rewards.smooth_reward(state.accel, state.angle_increment, self.reward_cfg)
-        to_agents = rewards.min_distance_to_points(state.position, state.position[self.mates], self.mate_valid)
-        to_road = rewards.min_distance_to_segments(
-            state.position, self.near_boundary_start, self.near_boundary_end, self.near_boundary_valid
-        )
-        collision = rewards.collision_reward(np.minimum(to_agents, to_road), self.reward_cfg)
-        return np.stack([goal, smooth, collision], axis=-1)
+    def _reward_terms(self) -> dict[str, np.ndarray]:
+        """Each weighted term's [S] float32 values for the step that just ended (episode step `self.t`)."""
+        return {name: rewards.TERMS[name](self).astype(np.float32, copy=False) for name in self.reward_cfg.weights}
 
     # --- VecEnv API -----------------------------------------------------------------------------
 
@@ -421,13 +411,14 @@ class SubSceneVecEnv(VecEnv):
         self.state = vehicle.step(self.state, self.vehicle_action(self._actions), self.env_cfg, self.dt)
         self.t += 1
         terms = self._reward_terms()
-        own = rewards.total_reward(terms[:, 0], terms[:, 1], terms[:, 2], self.reward_cfg)
+        own = rewards.total_reward(terms, self.reward_cfg)
         reward = rewards.team_reward(own, self.slot_group, self.num_groups, self.reward_cfg)
         self.last_positions, self.last_velocities, self.last_terms = self.state.position, self.state.velocity, terms
-        self.episode_terms += terms
+        for name, values in terms.items():
+            self.episode_terms[name] += values
         self.episode_return += reward
-        goal, smooth, collision = terms.T.tolist()
-        infos = [{"goal": g, "smooth": s, "collision": c} for g, s, c in zip(goal, smooth, collision, strict=True)]
+        columns = [values.tolist() for values in terms.values()]
+        infos = [dict(zip(terms, slot_terms, strict=True)) for slot_terms in zip(*columns, strict=True)]
         done = self.t >= self.horizon
         if done:
             self._finish_episode(infos)
@@ -437,7 +428,7 @@ class SubSceneVecEnv(VecEnv):
         """Attach the terminal observation and Monitor-style episode stats, then auto-reset every slot."""
         terminal = self._observe()
         elapsed = time.perf_counter() - self.episode_start
-        sums = self.episode_terms.T.tolist()
+        sums = {name: values.tolist() for name, values in self.episode_terms.items()}
         for slot, info in enumerate(infos):
             info["terminal_observation"] = {key: value[slot] for key, value in terminal.items()}
             info["TimeLimit.truncated"] = False
@@ -445,7 +436,7 @@ class SubSceneVecEnv(VecEnv):
                 "r": float(self.episode_return[slot]),
                 "l": self.horizon,
                 "t": elapsed,
-                **{name: sums[i][slot] for i, name in enumerate(REWARD_TERMS)},
+                **{name: values[slot] for name, values in sums.items()},
             }
         self._pack()
 

@@ -31,7 +31,7 @@ from stable_baselines3.common.utils import explained_variance
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
-from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv
+from hybrid.rl.env import SubSceneVecEnv
 from hybrid.rl.policy import policy_kwargs
 from hybrid.rl.pool import build_pool
 from hybrid.rl.progress import PPOProgress
@@ -176,11 +176,13 @@ class CheckpointEvalCallback(BaseCallback):
 
 
 class MetricsCallback(BaseCallback):
-    """Logs one batch of metrics per rollout: episode reward and its parts, PPO losses, entropy, throughput."""
+    """Logs one batch of metrics per rollout: episode reward and its parts (`rl/episode_<term>` for each of
+    `reward_names`), PPO losses, entropy, throughput."""
 
-    def __init__(self, log_metrics: MetricsLogger | None) -> None:
+    def __init__(self, log_metrics: MetricsLogger | None, reward_names: tuple[str, ...]) -> None:
         super().__init__()
         self.log_metrics = log_metrics
+        self.reward_names = reward_names
         self.episodes: list[dict[str, float]] = []
         self.started = time.perf_counter()
         self.first_step = 0  # a resumed model starts counting from its checkpoint
@@ -203,7 +205,7 @@ class MetricsCallback(BaseCallback):
         metrics = {"rl/agent_steps_per_s": (self.num_timesteps - self.first_step) / elapsed}
         if self.episodes:
             metrics["rl/episode_reward"] = float(np.mean([e["r"] for e in self.episodes]))
-            for term in REWARD_TERMS:
+            for term in self.reward_names:
                 metrics[f"rl/episode_{term}"] = float(np.mean([e[term] for e in self.episodes]))
             self.episodes = []
         self.pending = metrics
@@ -361,7 +363,10 @@ def train_policy(
     else:
         model = make_model(env, policy_cfg, rl_cfg, seed)
         remaining = rl_cfg.total_timesteps
-    callbacks: list[BaseCallback] = [MetricsCallback(log_metrics), CheckpointCallback(checkpoint, checkpoint_every)]
+    callbacks: list[BaseCallback] = [
+        MetricsCallback(log_metrics, tuple(reward_cfg.weights)),
+        CheckpointCallback(checkpoint, checkpoint_every),
+    ]
     if evaluate_checkpoint is not None and rl_cfg.checkpoint_eval_every > 0:
         callbacks.append(CheckpointEvalCallback(evaluate_checkpoint, rl_cfg.checkpoint_eval_every, log_metrics))
     if progress:  # the console's labelled bar (hybrid/rl/progress.py), not SB3's unlabelled one

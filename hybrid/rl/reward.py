@@ -1,6 +1,8 @@
 """The paper's scene-compatibility-aware reward (Eq. 5), term by term, over flat arrays of slots.
 
-R_total = w1·R_goal + w2·R_smooth + w3·R_collision, then mixed α·own + (1−α)·sub-scene mean.
+R_total = w1·R_goal + w2·R_smooth + w3·R_collision, then mixed α·own + (1−α)·sub-scene mean. Each term is
+a function registered by name in `TERMS` (`@reward_term`) and weighted by `reward.weights.<name>`; the env,
+rollouts, recordings and PPO's logs loop over those names, so adding a term is one function and one weight.
 R_smooth as printed in the paper, −N(a; 0, σ), is largest in magnitude for a zero action and so
 rewards large actions; `smooth_form=penalty` (the default) uses −(1 − exp(−a²/2σ²)) instead, which
 grows with |a| and stays in [−1, 0]. `smooth_form=literal` keeps the printed form.
@@ -13,10 +15,36 @@ corner at a key and no jump in speed.
 
 from __future__ import annotations
 
+import functools
+import operator
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from hybrid.rl.config import RewardConfig
+if TYPE_CHECKING:  # the config validates its weights against `TERMS`, and the env calls the terms
+    from hybrid.rl.config import RewardConfig
+    from hybrid.rl.env import SubSceneVecEnv
+
+# one unweighted [S] value per slot for the step that just ended, read off the env (its state, paths, mates)
+RewardTerm = Callable[["SubSceneVecEnv"], np.ndarray]
+TERMS: dict[str, RewardTerm] = {}
+# keys that the env's episode info (Monitor's r, l, t) and the recordings (the weighted total) already use
+RESERVED_NAMES = frozenset({"r", "l", "t", "total"})
+
+
+def reward_term(name: str) -> Callable[[RewardTerm], RewardTerm]:
+    """Register the decorated function as the reward term `name`, weighted by `reward.weights.<name>`."""
+
+    def register(term: RewardTerm) -> RewardTerm:
+        if name in TERMS or name in RESERVED_NAMES:
+            raise ValueError(f"reward term name {name!r} is taken (registered: {list(TERMS)}, reserved: "
+                             f"{sorted(RESERVED_NAMES)})")
+        TERMS[name] = term
+        return term
+
+    return register
 
 
 def goal_path(start: np.ndarray, keys: np.ndarray, key_steps: np.ndarray) -> np.ndarray:
@@ -93,8 +121,10 @@ def collision_reward(min_distance: np.ndarray, cfg: RewardConfig) -> np.ndarray:
     return np.where(min_distance < cfg.d_collision, -1.0, 0.0).astype(np.float32)
 
 
-def total_reward(goal: np.ndarray, smooth: np.ndarray, collision: np.ndarray, cfg: RewardConfig) -> np.ndarray:
-    return (cfg.w_goal * goal + cfg.w_smooth * smooth + cfg.w_collision * collision).astype(np.float32)
+def total_reward(terms: dict[str, np.ndarray], cfg: RewardConfig) -> np.ndarray:
+    """Σ weight·term, added left to right in the order of `reward.weights` (the float order is part of the result)."""
+    weighted = (weight * terms[name] for name, weight in cfg.weights.items())
+    return functools.reduce(operator.add, weighted).astype(np.float32)
 
 
 def team_reward(own: np.ndarray, group: np.ndarray, num_groups: int, cfg: RewardConfig) -> np.ndarray:
@@ -102,3 +132,25 @@ def team_reward(own: np.ndarray, group: np.ndarray, num_groups: int, cfg: Reward
     count = np.bincount(group, minlength=num_groups)
     mean = np.bincount(group, weights=own, minlength=num_groups) / np.maximum(count, 1)
     return (cfg.alpha * own + (1 - cfg.alpha) * mean[group]).astype(np.float32)
+
+
+@reward_term("goal")
+def goal_term(env: SubSceneVecEnv) -> np.ndarray:
+    step = env.t - 1
+    return goal_reward(env.state.position, env.goal_centre[:, step], env.is_key_step[step], env.reward_cfg)
+
+
+@reward_term("smooth")
+def smooth_term(env: SubSceneVecEnv) -> np.ndarray:
+    return smooth_reward(env.state.accel, env.state.angle_increment, env.reward_cfg)
+
+
+@reward_term("collision")
+def collision_term(env: SubSceneVecEnv) -> np.ndarray:
+    """−1 within `d_collision` of a group mate or of a road boundary near the slot (`_select_boundary`)."""
+    position = env.state.position
+    to_agents = min_distance_to_points(position, position[env.mates], env.mate_valid)
+    to_road = min_distance_to_segments(
+        position, env.near_boundary_start, env.near_boundary_end, env.near_boundary_valid
+    )
+    return collision_reward(np.minimum(to_agents, to_road), env.reward_cfg)

@@ -12,7 +12,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar
 
 import numpy as np
 import torch
@@ -23,7 +22,7 @@ from hybrid.console import progress
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions, Prediction, joint_mode_order
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
-from hybrid.rl.env import REWARD_TERMS, SubSceneVecEnv, action_space, observation_space
+from hybrid.rl.env import SubSceneVecEnv, action_space, observation_space
 from hybrid.rl.policy import policy_kwargs
 from hybrid.rl.pool import build_pool
 from hybrid.rl.ppo import scene_dt
@@ -38,14 +37,12 @@ class RolloutResult:
 
     trajectories: np.ndarray  # [N, K, F, 2] world frame
     positions: np.ndarray  # [N, K, H, 2] simulated position after each episode step
-    reward_terms: np.ndarray  # [N, K, H, 3] goal, smooth, collision (unweighted) per step
+    reward_terms: dict[str, np.ndarray]  # each term of `reward.weights` → [N, K, H] (unweighted) per step
     group: np.ndarray  # [N, K] int64 id of the simulated group (sub-scene partition) the agent was in
     probabilities: np.ndarray  # [N, K]
     scene_index: np.ndarray  # [N]
     agent_index: np.ndarray  # [N]
     share_pairs_together: float  # of the paper's sub-scene member pairs, the share simulated in one group
-
-    reward_names: ClassVar[tuple[str, ...]] = REWARD_TERMS
 
     def prediction(self) -> Prediction:
         return Prediction(
@@ -186,7 +183,7 @@ def simulate(
     count, num_modes = key_positions.calibrated.shape[:2]
     horizon = int(np.max(rl_cfg.key_steps))
     positions = np.full((count, num_modes, horizon, 2), np.nan, np.float32)
-    terms = np.zeros((count, num_modes, horizon, len(REWARD_TERMS)), np.float32)
+    terms = {name: np.zeros((count, num_modes, horizon), np.float32) for name in reward_cfg.weights}
     velocity = np.zeros((count, num_modes, 2), np.float32)
     group = np.full((count, num_modes), -1, np.int64)
     next_group, together, pairs = 0, 0, 0
@@ -216,7 +213,8 @@ def simulate(
         for step in range(horizon):
             observation, _, _, _ = env.step(act(env, observation))
             positions[rows, mode, step] = env.last_positions
-            terms[rows, mode, step] = env.last_terms
+            for name, values in env.last_terms.items():
+                terms[name][rows, mode, step] = values
             bar.update()
         velocity[rows, mode] = env.last_velocities
     bar.close()

@@ -9,7 +9,7 @@ recordings. Entity paths, per scene `scenes/<scene_id>/`:
     key_positions/raw, key_positions/calibrated            static points
     subscenes                                              current poses, one class id per sub-scene
     rl/agents                                              points on the `frame` timeline (one per future step)
-    rl/reward/{goal,smooth,collision,total}                scalars on the `frame` timeline (sub-scene means)
+    rl/reward/<term>, rl/reward/total                      scalars on the `frame` timeline (sub-scene means)
 
 Each recording carries its blueprint (the layout the viewer opens with): one tab per scene, holding a
 2D view rooted at `scenes/<scene_id>` beside a time-series view of that scene's reward terms. Every layer
@@ -30,7 +30,6 @@ import rerun.blueprint as rrb
 from hybrid.data.scene import Scene
 from hybrid.eval.prediction import KeyPositions, Prediction
 
-REWARD_TERMS = ("goal", "smooth", "collision", "total")
 # line and point radii in screen points (rerun's negative radii), readable at any zoom
 LINE_POINTS = {
     "centerlines": 0.75,
@@ -56,7 +55,7 @@ class RecordedRollout:
     """What a recording needs of an RL rollout, for the best mode of each agent (rows as in KeyPositions)."""
 
     positions: np.ndarray  # [N, F, 2] world frame, one point per future step
-    reward_terms: dict[str, np.ndarray]  # term → [N, F]
+    reward_terms: dict[str, np.ndarray]  # each reward term by name, and the weighted "total" → [N, F]
     subscene_id: np.ndarray  # [N] int
 
 
@@ -184,16 +183,13 @@ def _record_scene(
             rr.Points2D(current, radii=_point("subscenes"), class_ids=rollout.subscene_id[rows]),
             static=True,
         )
-        for term in REWARD_TERMS:
-            if term in rollout.reward_terms:
-                stream.log(f"{root}/rl/reward/{term}", rr.SeriesLines(names=term), static=True)
+        for term in rollout.reward_terms:
+            stream.log(f"{root}/rl/reward/{term}", rr.SeriesLines(names=term), static=True)
         for step in range(rollout.positions.shape[1]):
             stream.set_time("frame", sequence=step)
             stream.log(
                 f"{root}/rl/agents",
                 rr.Points2D(rollout.positions[rows, step], radii=_point("agents"), class_ids=rollout.subscene_id[rows]),
             )
-            for term in REWARD_TERMS:
-                if term in rollout.reward_terms:
-                    value = float(np.mean(rollout.reward_terms[term][rows, step]))
-                    stream.log(f"{root}/rl/reward/{term}", rr.Scalars(value))
+            for term, values in rollout.reward_terms.items():
+                stream.log(f"{root}/rl/reward/{term}", rr.Scalars(float(np.mean(values[rows, step]))))

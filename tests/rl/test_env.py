@@ -97,7 +97,7 @@ def test_collision_with_agents_and_road_boundary():
     env.step(np.zeros((env.num_envs, 2), np.float32))
     rows = env.pool.rows[env.slot_pool, env.slot_member]
     collision = np.empty(4)
-    collision[rows] = env.last_terms[:, 2]
+    collision[rows] = env.last_terms["collision"]
     np.testing.assert_array_equal(collision, [-1.0, -1.0, -1.0, 0.0])
 
 
@@ -108,7 +108,7 @@ def test_printed_goal_switches_after_each_key_step_and_is_boosted_there():
     goals = []
     for _ in range(max(RL.key_steps)):
         env.step(np.zeros((1, 2), np.float32))  # the bicycle keeps 10 m/s: exactly on the true future
-        goals.append(env.last_terms[0, 0])
+        goals.append(env.last_terms["goal"][0])
     goals = np.array(goals)
     key_index = np.array(RL.key_steps) - 1
     np.testing.assert_allclose(goals[key_index], REWARD.key_step_bonus, rtol=1e-4)
@@ -126,8 +126,8 @@ def test_interpolated_goal_pays_full_heat_on_the_timed_path_and_less_for_arrivin
         on_time.step(np.zeros((1, 2), np.float32))  # 10 m/s: exactly on the true future, so on the path
         early.step(np.array([[0.0, 1.0]], np.float32))  # speeding up: ahead of the path
         expected = REWARD.key_step_bonus if step in key_index else 1.0
-        assert on_time.last_terms[0, 0] == pytest.approx(expected, rel=1e-4)
-        assert early.last_terms[0, 0] < on_time.last_terms[0, 0]
+        assert on_time.last_terms["goal"][0] == pytest.approx(expected, rel=1e-4)
+        assert early.last_terms["goal"][0] < on_time.last_terms["goal"][0]
 
 
 @pytest.mark.parametrize(("goal_form", "metres_ahead"), [("interpolated", 1.0), ("key", 10.0)])
@@ -176,8 +176,7 @@ def test_reward_weights_each_term_then_mixes_own_and_group_mean():
     # weight, a missing term or a mean over the wrong agents changes the reward
     weights = {"goal": 0.3, "smooth": 0.7, "collision": 0.9}
     alpha = 0.25
-    cfg = RewardConfig(w_goal=weights["goal"], w_smooth=weights["smooth"], w_collision=weights["collision"])
-    cfg = RewardConfig(**{**cfg.__dict__, "alpha": alpha, "d_collision": 1.5})
+    cfg = RewardConfig(weights=weights, alpha=alpha, d_collision=1.5)
     env = _env([road_scene()], reward_cfg=cfg)
     env.reset()
     groups = env.slot_group
@@ -189,9 +188,10 @@ def test_reward_weights_each_term_then_mixes_own_and_group_mean():
         own = np.array([sum(weights[name] * info[name] for name in weights) for info in infos])
         group_mean = np.array([own[groups == g].mean() for g in groups])
         np.testing.assert_allclose(reward, alpha * own + (1 - alpha) * group_mean, rtol=1e-5, atol=1e-6)
-        terms = np.array([[info[name] for name in weights] for info in infos])
-        assert (terms[:, :2] != 0).all()
-        seen_collision |= bool((terms[:, 2] != 0).any() and (terms[:, 2] == 0).any())
+        terms = {name: np.array([info[name] for info in infos]) for name in weights}
+        np.testing.assert_array_equal(terms["goal"], env.last_terms["goal"])
+        assert (terms["goal"] != 0).all() and (terms["smooth"] != 0).all()
+        seen_collision |= bool((terms["collision"] != 0).any() and (terms["collision"] == 0).any())
     assert seen_collision  # some agents collide and others do not
 
 

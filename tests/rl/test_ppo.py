@@ -68,6 +68,7 @@ def test_ppo_trains_saves_and_rolls_out(tmp_path, name, monkeypatch, capsys):
     assert {
         "rl/episode_reward",
         "rl/episode_goal",
+        "rl/episode_smooth",
         "rl/episode_collision",
         "rl/agent_steps_per_s",
         "rl/value_loss",
@@ -86,7 +87,8 @@ def test_ppo_trains_saves_and_rolls_out(tmp_path, name, monkeypatch, capsys):
     result = predictor.rollout(scenes, two_modes, "RL rollouts test")
     assert "RL rollouts test: 100%|" in capsys.readouterr().err
     assert result.trajectories.shape == (5, 2, NUM_FUTURE, 2) and np.isfinite(result.trajectories).all()
-    assert result.reward_terms.shape == (5, 2, max(TINY.key_steps), 3)
+    assert list(result.reward_terms) == ["goal", "smooth", "collision"]
+    assert all(terms.shape == (5, 2, max(TINY.key_steps)) for terms in result.reward_terms.values())
     assert (result.group[:, 0] == result.group[0, 0]).sum() == 4  # agents 0, 1, 2, 4 share a group
     prediction = predictor.predict(scenes, two_modes)
     np.testing.assert_allclose(prediction.probabilities, two_modes.probabilities)
@@ -116,7 +118,7 @@ def test_ppo_learns_to_match_a_changed_speed_with_the_time_aware_goal(tmp_path):
     """The learning machinery end to end (env, policy, PPO, rollout) on a task with a known answer:
     each agent must speed up or slow down to meet its key positions; holding speed misses them."""
     train, val = speed_change_scenes(300, seed=1), speed_change_scenes(100, seed=2)
-    reward_cfg = RewardConfig(goal_form="interpolated", goal_sigma=2.0, w_smooth=0.0, w_collision=0.0, alpha=1.0)
+    reward_cfg = RewardConfig(goal_form="interpolated", goal_sigma=2.0, weights={"goal": 0.6}, alpha=1.0)
     rl_cfg = RLConfig(
         train_fraction=1.0,
         total_timesteps=100_000,

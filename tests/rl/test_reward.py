@@ -3,6 +3,7 @@ import pytest
 
 from hybrid.rl import reward
 from hybrid.rl.config import RewardConfig
+from hybrid.validation import ConfigError
 
 
 def test_goal_reward_is_a_gaussian_heat_boosted_at_the_key_step():
@@ -72,8 +73,11 @@ def test_distances_to_agents_and_segments():
 def test_collision_total_and_team_reward():
     cfg = RewardConfig(d_collision=1.0, alpha=0.6)
     np.testing.assert_array_equal(reward.collision_reward(np.array([0.5, 1.5, np.inf]), cfg), [-1.0, 0.0, 0.0])
-    total = reward.total_reward(np.array([1.0]), np.array([-0.5]), np.array([-1.0]), cfg)
-    assert total[0] == pytest.approx(0.6 - 0.05 - 0.5)
+    terms = {"goal": np.array([1.0]), "smooth": np.array([-0.5]), "collision": np.array([-1.0])}
+    assert reward.total_reward(terms, cfg)[0] == pytest.approx(0.6 - 0.05 - 0.5)
+    # the weights pick the terms: a term left out of them does not count
+    only_goal = RewardConfig(weights={"goal": 2.0})
+    assert reward.total_reward(terms, only_goal)[0] == pytest.approx(2.0)
     own = np.array([1.0, 0.0, 5.0])
     team = reward.team_reward(own, np.array([0, 0, 1]), 2, cfg)
     np.testing.assert_allclose(team, [0.6 + 0.4 * 0.5, 0.4 * 0.5, 5.0])
@@ -95,3 +99,15 @@ def test_goal_spline_leaves_the_start_at_its_velocity_and_passes_every_key():
     np.testing.assert_allclose(
         straight, reward.goal_path(np.zeros((1, 2)), np.array([[[10.0, 0.0], [20.0, 0.0]]]), steps), atol=1e-5
     )
+
+
+def test_reward_weights_accept_registered_terms_only_and_names_are_not_taken_twice():
+    with pytest.raises(ConfigError, match=r"reward\.weights.*'speed'.*\['goal', 'smooth', 'collision'"):
+        RewardConfig(weights={"goal": 0.6, "speed": 0.1})
+    with pytest.raises(ConfigError, match=r"reward\.weights\.smooth"):
+        RewardConfig(weights={"goal": 0.6, "smooth": -0.1})
+    with pytest.raises(ConfigError, match=r"reward\.weights"):
+        RewardConfig(weights={})
+    for taken in ("goal", "total"):
+        with pytest.raises(ValueError, match=taken):
+            reward.reward_term(taken)(reward.goal_term)

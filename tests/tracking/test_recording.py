@@ -30,7 +30,7 @@ def test_recording_reads_back_with_entities_and_frames(tmp_path):
     )
     rollout = RecordedRollout(
         positions=future[:, 0],
-        reward_terms={"goal": np.ones((2, 30)), "collision": np.zeros((2, 30))},
+        reward_terms={"goal": np.ones((2, 30)), "collision": np.zeros((2, 30)), "speed": np.ones((2, 30))},
         subscene_id=np.array([0, 0]),
     )
     path = record(tmp_path / "run.rrd", [scene], pick_scenes([scene], 8), prediction, keys, rollout)
@@ -54,6 +54,7 @@ def test_recording_reads_back_with_entities_and_frames(tmp_path):
         "subscenes",
         "rl/agents",
         "rl/reward/goal",
+        "rl/reward/speed",  # every term the rollout carries, whatever its name
     ):
         assert f"{root}/{entity}" in entities, entity
     assert frames == set(range(30))
