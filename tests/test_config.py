@@ -159,7 +159,8 @@ def test_real_data_needs_a_root():
 
 
 @pytest.mark.parametrize(
-    ("preset", "row"), [("accuracy", "w0.8-0.1-0.25_a0.6"), ("paper", "w0.6-0.1-0.5_a0.6"), ("safety", "w0.4-0.1-1_a0.6")]
+    ("preset", "row"),
+    [("accuracy", "w0.8-0.1-0.25_a0.6"), ("paper", "w0.6-0.1-0.5_a0.6"), ("safety", "w0.4-0.1-1_a0.6")],
 )
 def test_reward_presets_keep_the_row_names_of_the_committed_results(preset, row):
     """`results/` and `reports/reward_weights.md` name the reward_weights rows so; the weights add in the paper's

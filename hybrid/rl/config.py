@@ -119,8 +119,9 @@ class TrackerConfig:
 
 @dataclass
 class RewardConfig:
-    # weight of each reward term, by its name in hybrid/rl/reward.py `TERMS` (the paper's w1, w2, w3); the
-    # total adds them in this order, and a preset or `+reward.weights.<name>=w` adds to or overrides these
+    # weight of each reward term, by its name in hybrid/rl/reward.py `TERMS` (the paper's w1, w2, w3), added in
+    # this order; presets and overrides merge into it (`+reward.weights.<name>=w` adds one, `~reward.weights.<name>`
+    # drops one)
     weights: dict[str, float] = field(default_factory=lambda: {"goal": 0.6, "smooth": 0.1, "collision": 0.5})
     alpha: float = 0.6  # own reward vs the sub-scene mean (our choice: the paper gives α only in words)
     # m, heat-map width, our choice (the paper prints a standard normal): the time-aware centre starts on the agent,

@@ -30,8 +30,9 @@ if TYPE_CHECKING:  # the config validates its weights against `TERMS`, and the e
 # one unweighted [S] value per slot for the step that just ended, read off the env (its state, paths, mates)
 RewardTerm = Callable[["SubSceneVecEnv"], np.ndarray]
 TERMS: dict[str, RewardTerm] = {}
-# keys that the env's episode info (Monitor's r, l, t) and the recordings (the weighted total) already use
-RESERVED_NAMES = frozenset({"r", "l", "t", "total"})
+# keys that the env's infos (SB3's episode and terminal keys, Monitor's r, l, t) and the recordings (the weighted
+# total) already use: a term of that name would overwrite them
+RESERVED_NAMES = frozenset({"episode", "terminal_observation", "TimeLimit.truncated", "r", "l", "t", "total"})
 
 
 def reward_term(name: str) -> Callable[[RewardTerm], RewardTerm]:
@@ -39,8 +40,9 @@ def reward_term(name: str) -> Callable[[RewardTerm], RewardTerm]:
 
     def register(term: RewardTerm) -> RewardTerm:
         if name in TERMS or name in RESERVED_NAMES:
-            raise ValueError(f"reward term name {name!r} is taken (registered: {list(TERMS)}, reserved: "
-                             f"{sorted(RESERVED_NAMES)})")
+            raise ValueError(
+                f"reward term name {name!r} is taken (registered: {list(TERMS)}, reserved: {sorted(RESERVED_NAMES)})"
+            )
         TERMS[name] = term
         return term
 
@@ -136,6 +138,7 @@ def team_reward(own: np.ndarray, group: np.ndarray, num_groups: int, cfg: Reward
 
 @reward_term("goal")
 def goal_term(env: SubSceneVecEnv) -> np.ndarray:
+    """Heat around this step's centre of the `goal_form` path, boosted at a key step."""
     step = env.t - 1
     return goal_reward(env.state.position, env.goal_centre[:, step], env.is_key_step[step], env.reward_cfg)
 
