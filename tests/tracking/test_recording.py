@@ -37,10 +37,12 @@ def test_recording_reads_back_with_entities_and_frames(tmp_path):
     assert path.exists() and not list(tmp_path.glob(".*.tmp"))
 
     entities: set[str] = set()
+    timed: set[str] = set()  # entities with data on the frame timeline
     frames: set[int] = set()
     for chunk in rr.chunk.RrdReader(str(path)).stream():
         entities.add(str(chunk.entity_path))
         if "frame" in chunk.timeline_names:
+            timed.add(str(chunk.entity_path))
             frames.update(chunk.to_record_batch().column("frame").to_pylist())
     root = "/scenes/scene"
     for entity in (
@@ -54,9 +56,10 @@ def test_recording_reads_back_with_entities_and_frames(tmp_path):
         "subscenes",
         "rl/agents",
         "rl/reward/goal",
-        "rl/reward/speed",  # every term the rollout carries, whatever its name
     ):
         assert f"{root}/{entity}" in entities, entity
+    # a series per step for every term the rollout carries, whatever its name
+    assert {f"{root}/rl/reward/{term}" for term in rollout.reward_terms} <= timed
     assert frames == set(range(30))
 
 
