@@ -30,17 +30,19 @@ def test_recording_reads_back_with_entities_and_frames(tmp_path):
     )
     rollout = RecordedRollout(
         positions=future[:, 0],
-        reward_terms={"goal": np.ones((2, 30)), "collision": np.zeros((2, 30))},
+        reward_terms={"goal": np.ones((2, 30)), "collision": np.zeros((2, 30)), "speed": np.ones((2, 30))},
         subscene_id=np.array([0, 0]),
     )
     path = record(tmp_path / "run.rrd", [scene], pick_scenes([scene], 8), prediction, keys, rollout)
     assert path.exists() and not list(tmp_path.glob(".*.tmp"))
 
     entities: set[str] = set()
+    timed: set[str] = set()  # entities with data on the frame timeline
     frames: set[int] = set()
     for chunk in rr.chunk.RrdReader(str(path)).stream():
         entities.add(str(chunk.entity_path))
         if "frame" in chunk.timeline_names:
+            timed.add(str(chunk.entity_path))
             frames.update(chunk.to_record_batch().column("frame").to_pylist())
     root = "/scenes/scene"
     for entity in (
@@ -56,6 +58,8 @@ def test_recording_reads_back_with_entities_and_frames(tmp_path):
         "rl/reward/goal",
     ):
         assert f"{root}/{entity}" in entities, entity
+    # a series per step for every term the rollout carries, whatever its name
+    assert {f"{root}/rl/reward/{term}" for term in rollout.reward_terms} <= timed
     assert frames == set(range(30))
 
 
