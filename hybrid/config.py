@@ -15,6 +15,7 @@ from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.eval.config import EvalConfig
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.policy import POLICIES
+from hybrid.rl.reward import TERMS
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
 
@@ -90,11 +91,13 @@ def register_configs() -> None:
 
 
 def to_config(cfg: DictConfig) -> Config:
-    """Resolve and validate: range and choice errors surface here, naming the key. The choices of the data
-    source and the policy are checked against their registries here, above the modules that define both (a
-    dataclass checking its own registry would import the module that imports it); `stage.rows` is checked by
-    `hybrid.stages.check_rows`, whose module imports this one."""
+    """Resolve and validate: range and choice errors surface here, naming the key. The data source, the policy
+    and the reward terms are checked against their registries here, above the modules that define them (a
+    dataclass that checked its own registry would import a module that imports it); `stage.rows` is checked
+    by `hybrid.stages.check_rows`, whose module imports this one."""
     config: Config = OmegaConf.to_object(cfg)  # type: ignore[assignment]
     check_source(config.data)
     POLICIES.check(config.policy.name)
+    for name in config.reward.weights:
+        check_choice("reward.weights", name, TERMS)
     return config

@@ -119,11 +119,12 @@ def _parents(module: str) -> list[str]:
 
 
 def project_imports(module: str) -> tuple[str, ...]:
-    """The project modules `module` imports anywhere in its source (module level, in functions, relative)."""
+    """The project modules `module` imports anywhere in its source (module level, in functions, relative),
+    except under `if TYPE_CHECKING:`: those never run, so they change no output and close no import circle."""
     path = module_path(module)
     is_package = path.name == "__init__.py"
     found: list[str] = []
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    for node in _runtime_nodes(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             found += [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -131,6 +132,25 @@ def project_imports(module: str) -> tuple[str, ...]:
             found.append(base)
             found += [f"{base}.{alias.name}" for alias in node.names]  # `from pkg import submodule`
     return tuple(name for name in found if _is_project_module(name))
+
+
+def _runtime_nodes(tree: ast.AST) -> list[ast.AST]:
+    """Every node of `tree` outside the bodies of `if TYPE_CHECKING:` blocks (their `else` still runs)."""
+    nodes, pending = [], [tree]
+    while pending:
+        node = pending.pop()
+        nodes.append(node)
+        if isinstance(node, ast.If) and _is_type_checking(node.test):
+            pending.extend(node.orelse)
+        else:
+            pending.extend(ast.iter_child_nodes(node))
+    return nodes
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
 
 
 def _absolute(module: str, name: str | None, level: int, is_package: bool) -> str:

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from hybrid.core.validation import ConfigError, check_choice, check_range
-from hybrid.rl.reward import TERMS
 
 
 @dataclass
@@ -139,9 +138,8 @@ class RewardConfig:
     def __post_init__(self) -> None:
         if not self.weights:
             raise ConfigError("config key 'reward.weights' needs at least one reward term")
-        for name, weight in self.weights.items():
-            check_choice("reward.weights", name, TERMS)
-            check_range(f"reward.weights.{name}", weight, 0.0)
+        for name, weight in self.weights.items():  # the names are checked against the registered terms by
+            check_range(f"reward.weights.{name}", weight, 0.0)  # `hybrid.config.to_config` (rl/reward.py imports this)
         check_range("reward.alpha", self.alpha, 0.0, 1.0)
         check_range("reward.goal_sigma", self.goal_sigma, 1e-3)
         check_range("reward.key_step_bonus", self.key_step_bonus, 1.0)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from hybrid.core.hashing import FileDigests, config_hash, import_closure
+from hybrid.core.hashing import FileDigests, config_hash, import_closure, project_imports
 from hybrid.data.config import DataConfig
 from hybrid.stages import DL_STAGE_MODULES, RL_STAGE_MODULES
 from tests.cli import REPO, TINY, train_env
@@ -97,3 +97,10 @@ def test_editing_a_module_the_stage_imports_retrains_it_and_nothing_else_does(tm
     scene = package_root / "hybrid" / "data" / "scene.py"
     scene.write_text(scene.read_text() + "\n# an edit of the file that defines Scene\n")
     assert trained_and_cached() == (True, True)  # both the scenes and the DL stage are rebuilt
+
+
+def test_imports_under_type_checking_are_not_dependencies():
+    """`hybrid.rl.reward` names the env only for type hints (`if TYPE_CHECKING:`): the env depends on it, not
+    the reverse, so neither the cache closures nor the layer check see a circle."""
+    assert "hybrid.rl.env" not in project_imports("hybrid.rl.reward")
+    assert "hybrid.rl.reward" in project_imports("hybrid.rl.env")
