@@ -167,13 +167,16 @@ class StageRunner:
     @ROWS.register("cv")
     def _row_cv(self) -> None:
         with self._row_run("cv") as run:
-            self._evaluate(run, "cv", ConstantVelocityPredictor(num_modes=self.cfg.model.num_modes).predict(self.val))
+            predictor = ConstantVelocityPredictor(num_modes=self.cfg.model.num_modes)
+            for split, scenes in self._scored_splits():
+                self._evaluate(run, "cv", predictor.predict(scenes), split=split)
 
     @ROWS.register("lane_follow")
     def _row_lane_follow(self) -> None:
         with self._row_run("lane_follow") as run:
             predictor = LaneFollowingPredictor(num_modes=self.cfg.model.num_modes)
-            self._evaluate(run, "lane_follow", predictor.predict(self.val))
+            for split, scenes in self._scored_splits():
+                self._evaluate(run, "lane_follow", predictor.predict(scenes), split=split)
 
     @ROWS.register("dl")
     def _row_dl(self) -> None:
@@ -198,21 +201,21 @@ class StageRunner:
         """The DL key positions, calibrated or raw, joined by the spline: the pair isolates the calibration."""
         with self._row_run(row) as run:
             predictor = self._dl_predictor(run)
-            for split, scenes in (("val", self.val), ("test", self.test)):
-                if scenes:
-                    keys = self._key_positions(predictor, run, split)
-                    prediction = SplinePredictor(keys, calibrated=calibrated).predict(scenes)
-                    self._evaluate(run, row, prediction, split=split)
+            for split, scenes in self._scored_splits():
+                keys = self._key_positions(predictor, run, split)
+                prediction = SplinePredictor(keys, calibrated=calibrated).predict(scenes)
+                self._evaluate(run, row, prediction, split=split)
 
     @ROWS.register("dl_tracker")
     def _row_dl_tracker(self) -> None:
         with self._row_run("dl_tracker") as run:
-            keys = self._key_positions(self._dl_predictor(run), run)
-            rollout = self._tracker().rollout(
-                self.val, keys, f"tracker rollouts {run_name('dl_tracker', self.cfg.seed)}"
-            )
-            extra = {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
-            self._evaluate(run, "dl_tracker", rollout.prediction(), extra)
+            predictor = self._dl_predictor(run)
+            for split, scenes in self._scored_splits():
+                keys = self._key_positions(predictor, run, split)
+                label = f"tracker rollouts {run_name('dl_tracker', self.cfg.seed)}, {split}"
+                rollout = self._tracker().rollout(scenes, keys, label)
+                extra = {f"{split}_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
+                self._evaluate(run, "dl_tracker", rollout.prediction(), extra, split=split)
 
     @ROWS.register("tracker")
     def _row_tracker(self) -> None:
@@ -221,6 +224,10 @@ class StageRunner:
             rollout = self._tracker().rollout(self.val, keys, f"tracker rollouts {run_name('tracker', self.cfg.seed)}")
             extra = {"val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
             self._evaluate(run, "tracker", rollout.prediction(), extra)
+
+    def _scored_splits(self) -> list[tuple[str, list[Scene]]]:
+        """val, and test where its scenes have futures: the splits a row that reads no RL policy is scored on."""
+        return [("val", self.val)] + ([("test", self.test)] if self.test else [])
 
     def _tracker_env(self) -> EnvConfig:
         """The tracker drives the bicycle model whatever the job's env: a point-mass job takes the bicycle's

@@ -176,8 +176,9 @@ def test_default_command_runs_the_hybrid_stage_with_a_recording(workspace):
     assert set(rows) == {"cv", "lane_follow", "dl", "dl_spline", "dl_nocalib_spline", "dl_tracker", "hybrid"}
     hybrid = rows["hybrid"]
     assert VAL_KEYS | {"val_DAC", "val_goal_reach_rate", "val_mode_entropy"} <= set(hybrid.data.metrics)
-    for row in ("dl", "dl_spline", "dl_nocalib_spline", "hybrid"):  # checkpoint chosen on val, scored on test too
+    for row in rows:  # every row is scored on test too (the DL checkpoint is chosen on val)
         assert {"test_minADE", "test_minFDE", "test_brier_minFDE", "test_mode_entropy"} <= set(rows[row].data.metrics)
+    assert "test_goal_reach_rate" in rows["dl_tracker"].data.metrics
     local = client.download_artifacts(hybrid.info.run_id, "rerun/rollouts.rrd", str(workspace / "hybrid"))
     entities = {str(chunk.entity_path) for chunk in rr.chunk.RrdReader(local).stream()}
     for suffix in ("/dl/modes", "/key_positions/raw", "/key_positions/calibrated", "/subscenes", "/rl/agents"):
