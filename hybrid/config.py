@@ -15,7 +15,7 @@ from hybrid.dl.config import ModelConfig, TrainerConfig
 from hybrid.eval.config import EvalConfig
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.policy import POLICIES
-from hybrid.rl.reward import TERMS
+from hybrid.rl.reward import check_weights
 
 STAGES = ("baseline", "dl", "rl", "hybrid")
 
@@ -98,6 +98,5 @@ def to_config(cfg: DictConfig) -> Config:
     config: Config = OmegaConf.to_object(cfg)  # type: ignore[assignment]
     check_source(config.data)
     POLICIES.check(config.policy.name)
-    for name in config.reward.weights:
-        check_choice("reward.weights", name, TERMS)
+    check_weights(config.reward)
     return config

@@ -202,6 +202,7 @@ class SubSceneVecEnv(VecEnv):
             raise ValueError(
                 "the pool was built with another env config (max_group_agents, max_group_lanes or points_per_lane)"
             )
+        rewards.check_weights(reward_cfg)  # a RewardConfig built in code has not been through `to_config`
         self.pool, self.env_cfg, self.reward_cfg, self.dt, self.shuffle = pool, env_cfg, reward_cfg, dt, shuffle
         self.action_cfg = policy_cfg if policy_cfg is not None else PolicyConfig()
         self.tracker = None

@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from hybrid.core.validation import check_choice
+
 if TYPE_CHECKING:  # the config validates its weights against `TERMS`, and the env calls the terms
     from hybrid.rl.config import RewardConfig
     from hybrid.rl.env import SubSceneVecEnv
@@ -47,6 +49,13 @@ def reward_term(name: str) -> Callable[[RewardTerm], RewardTerm]:
         return term
 
     return register
+
+
+def check_weights(cfg: RewardConfig) -> None:
+    """Every name in `reward.weights` is a registered term: checked when the config is built
+    (`hybrid.config.to_config`) and by the env, here beside the registry."""
+    for name in cfg.weights:
+        check_choice("reward.weights", name, TERMS)
 
 
 def goal_path(start: np.ndarray, keys: np.ndarray, key_steps: np.ndarray) -> np.ndarray:

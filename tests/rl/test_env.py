@@ -63,7 +63,9 @@ def test_advance_then_observe_is_step_without_the_bookkeeping():
         observation, reward, _, _ = stepped.step(actions)
         np.testing.assert_array_equal(advanced.advance(actions), reward)
         np.testing.assert_array_equal(advanced.last_positions, stepped.last_positions)
-        np.testing.assert_array_equal(advanced.last_terms, stepped.last_terms)
+        assert list(advanced.last_terms) == list(stepped.last_terms)
+        for name, values in advanced.last_terms.items():
+            np.testing.assert_array_equal(values, stepped.last_terms[name])
         if step < horizon:
             for key, value in advanced.observe().items():
                 np.testing.assert_array_equal(value, observation[key])

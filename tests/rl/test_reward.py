@@ -103,7 +103,7 @@ def test_goal_spline_leaves_the_start_at_its_velocity_and_passes_every_key():
 
 def test_reward_weights_accept_registered_terms_only_and_names_are_not_taken_twice():
     with pytest.raises(ConfigError, match=r"reward\.weights.*'speed'.*\['goal', 'smooth', 'collision'"):
-        RewardConfig(weights={"goal": 0.6, "speed": 0.1})
+        reward.check_weights(RewardConfig(weights={"goal": 0.6, "speed": 0.1}))
     with pytest.raises(ConfigError, match=r"reward\.weights\.smooth"):
         RewardConfig(weights={"goal": 0.6, "smooth": -0.1})
     with pytest.raises(ConfigError, match=r"reward\.weights"):
