@@ -19,12 +19,13 @@ from pathlib import Path
 
 import torch
 
-from benchmarks import bench_av2, bench_dl, bench_pipeline, bench_rl, bench_scaling, bench_synthetic
+from benchmarks import bench_av2, bench_dl, bench_eval, bench_pipeline, bench_rl, bench_scaling, bench_synthetic
 
 SUITES = {
     "synthetic": bench_synthetic.run,
     "dl": bench_dl.run,
     "rl": bench_rl.run,
+    "eval": bench_eval.run,
     "scaling": bench_scaling.run,
     "pipeline": bench_pipeline.run,
     "av2": bench_av2.run,
@@ -102,6 +103,8 @@ def markdown(results: dict) -> str:
     ]
     for name, value, target, met in targets(results):
         lines.append(f"| {name} | {value:.3g} | {target} | {'yes' if met else '**no**'} |")
+    if "eval" in results:
+        lines += eval_markdown(results["eval"])
     if "scaling" in results:
         lines += scaling_markdown(results["scaling"])
     if "pipeline" in results:
@@ -110,6 +113,28 @@ def markdown(results: dict) -> str:
         lines += av2_markdown(results["av2"])
     lines += ["", "## All figures", "", "```json", json.dumps(results, indent=2), "```", ""]
     return "\n".join(lines)
+
+
+def eval_markdown(evaluation: dict) -> list[str]:
+    policy, tracker, dl = evaluation["policy_rollout"], evaluation["tracker_rollout"], evaluation["dl_key_positions"]
+    return [
+        "",
+        "## Evaluation cost",
+        "",
+        f"Scoring {evaluation['scenes']} synthetic scenes ({evaluation['agents']} agents, one mode) at "
+        f"{evaluation['threads']} torch thread, median of {evaluation['repeats']} (`benchmarks/bench_eval.py`). "
+        "The rows run fp32; bf16 autocast is what it would buy.",
+        "",
+        "| piece | fp32 scenes/s | bf16 scenes/s | bf16 speed-up | largest bf16 difference, m |",
+        "|---|---|---|---|---|",
+        f"| Transformer policy rollout (`transformer_kin`, initial weights; policy forward "
+        f"{policy['policy_share_fp32']:.0%} of it) | {policy['fp32_scenes_per_s']:.3g} | "
+        f"{policy['bf16_scenes_per_s']:.3g} | {policy['bf16_speedup']:.2f}× | "
+        f"{policy['bf16_max_abs_position_difference_m']:.3g} |",
+        f"| tracker rollout (the env alone) | {tracker['scenes_per_s']:.3g} | | | |",
+        f"| DL key positions (default model) | {dl['fp32_scenes_per_s']:.3g} | {dl['bf16_scenes_per_s']:.3g} | "
+        f"{dl['bf16_speedup']:.2f}× | {dl['bf16_max_abs_key_difference_m']:.3g} |",
+    ]
 
 
 def scaling_markdown(scaling: dict) -> list[str]:

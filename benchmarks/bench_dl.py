@@ -3,7 +3,8 @@
 Figures (2 CPU threads, batch 32 scenes, median of >= 5 repeats after warm-up):
 - `speedup_vs_eager_fp32`: scenes/s of a training epoch (DataLoader + forward + backward + AdamW) with the
   default profile's trainer settings over the same epoch in eager fp32 with every scene featurised at every
-  step (the trainer before the graph cache), same scenes, same batches, epochs interleaved;
+  step (the trainer before the graph cache), same scenes, same batches, epochs interleaved; beside them the
+  default settings under bf16 autocast (`trainer.precision=bf16-mixed`), `bf16_over_default`;
 - featurisation: serial, and through `make_loader` with 2 workers;
 - the default model: training (forward + backward + AdamW step) and inference scenes/s;
 - the naive reference of the same size: every agent attends to all agents and lane segments of its
@@ -154,7 +155,8 @@ def training_speedup(scenes: list, repeats: int) -> dict[str, float]:
     initial = HeteroGraphTransformer(model_cfg).state_dict()
     variants: dict[str, Callable[[], object]] = {}
     cache_seconds = 0.0
-    for name, trainer in (("eager_fp32", eager), ("default", trainer_cfg)):
+    bf16_mixed = dataclasses.replace(trainer_cfg, precision="bf16-mixed")
+    for name, trainer in (("eager_fp32", eager), ("default", trainer_cfg), ("default_bf16", bf16_mixed)):
         model = HeteroGraphTransformer(model_cfg)
         model.load_state_dict(initial)
         model.train()
@@ -175,7 +177,7 @@ def training_speedup(scenes: list, repeats: int) -> dict[str, float]:
             cache_graphs=trainer.cache_graphs,
             cache_budget_mib=trainer.graph_cache_mib,
         )
-        if trainer.cache_graphs:
+        if name == "default" and trainer.cache_graphs:
             cache_seconds = time.perf_counter() - started
         bf16 = trainer.precision.startswith("bf16")
 
@@ -209,6 +211,8 @@ def training_speedup(scenes: list, repeats: int) -> dict[str, float]:
         "default_scenes_per_s": rate["default"],
         "graph_cache_seconds_per_scene": cache_seconds / len(scenes),
         "speedup_vs_eager_fp32": rate["default"] / rate["eager_fp32"],
+        "default_bf16_scenes_per_s": rate["default_bf16"],
+        "bf16_over_default": rate["default_bf16"] / rate["default"],
     }
 
 

@@ -41,6 +41,11 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
     assert results["rl"]["ppo_eager_fp32"]["agent_steps_per_s"] > 0
     rollout = results["rl"]["rollout"]  # the bench itself checks that both rollouts are identical
     assert rollout["window_scenes_per_s"] > 0 and rollout["every_segment_scenes_per_s"] > 0
+    evaluation = results["eval"]
+    for piece in ("policy_rollout", "dl_key_positions"):
+        assert evaluation[piece]["fp32_scenes_per_s"] > 0 and evaluation[piece]["bf16_scenes_per_s"] > 0
+    assert 0 < evaluation["policy_rollout"]["policy_share_fp32"] < 1 and "## Evaluation cost" in report
+    assert results["dl"]["training"]["bf16_over_default"] > 0
     assert "## Scaling" in report and f"![scaling]({SCALING_FIGURE})" in report
     assert "## `python -m hybrid.train` by stage" in report and "## Argoverse 2 at scale" in report
     av2 = results["av2"]
