@@ -19,7 +19,16 @@ from pathlib import Path
 
 import torch
 
-from benchmarks import bench_av2, bench_dl, bench_eval, bench_pipeline, bench_rl, bench_scaling, bench_synthetic
+from benchmarks import (
+    bench_av2,
+    bench_dl,
+    bench_eval,
+    bench_pipeline,
+    bench_rl,
+    bench_scaling,
+    bench_study,
+    bench_synthetic,
+)
 
 SUITES = {
     "synthetic": bench_synthetic.run,
@@ -28,6 +37,7 @@ SUITES = {
     "eval": bench_eval.run,
     "scaling": bench_scaling.run,
     "pipeline": bench_pipeline.run,
+    "study": bench_study.run,
     "av2": bench_av2.run,
 }
 SCALING_FIGURE = "performance_scaling.png"  # beside performance.md
@@ -109,6 +119,8 @@ def markdown(results: dict) -> str:
         lines += scaling_markdown(results["scaling"])
     if "pipeline" in results:
         lines += pipeline_markdown(results["pipeline"])
+    if "study" in results:
+        lines += study_markdown(results["study"])
     if "av2" in results:
         lines += av2_markdown(results["av2"])
     lines += ["", "## All figures", "", "```json", json.dumps(results, indent=2), "```", ""]
@@ -176,6 +188,32 @@ def pipeline_markdown(pipeline: dict) -> list[str]:
     for row, seconds in pipeline["row_seconds"].items():
         trained = f"{training[row]:.0f} ({'DL' if row == 'dl' else 'RL'})" if row in training else ""
         lines.append(f"| {row} | {seconds:.0f} | {trained} |")
+    return lines
+
+
+def study_markdown(study: dict) -> list[str]:
+    lines = ["", "## The committed study by row", ""]
+    if not study.get("found"):
+        return [*lines, f"Not reported: {study['reason']} (see `benchmarks/bench_study.py`)."]
+    commits = ", ".join(f"`{commit[:7]}`" for commit in study["git_commits"])
+    lines += [
+        f"From `results/` (commit {commits}, profile {', '.join(study['profile'])}): "
+        f"{study['first_run_to_last_seconds'] / 60:.0f} minutes from the first run to the last. Minutes per row, "
+        "median over its seeds, each under the load of the sweep's three jobs on the machine's cores; training "
+        "is logged only by the job that trained the stage (`benchmarks/bench_study.py`).",
+        "",
+        "| table | row | seeds | wall | training (of it checkpoint evaluations) | evaluation |",
+        "|---|---|---|---|---|---|",
+    ]
+    for table, rows in study["tables"].items():
+        for row, figures in rows.items():
+            training = figures["training_seconds"] / 60
+            checkpoints = figures["checkpoint_eval_seconds"] / 60
+            trained = f"{training:.1f} ({checkpoints:.1f})" if training else "—"
+            lines.append(
+                f"| {table} | {row} | {figures['seeds']} | {figures['wall_seconds'] / 60:.1f} | {trained} | "
+                f"{figures['evaluation_seconds'] / 60:.1f} |"
+            )
     return lines
 
 

@@ -46,6 +46,11 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
         assert evaluation[piece]["fp32_scenes_per_s"] > 0 and evaluation[piece]["bf16_scenes_per_s"] > 0
     assert 0 < evaluation["policy_rollout"]["policy_share_fp32"] < 1 and "## Evaluation cost" in report
     assert results["dl"]["training"]["bf16_over_default"] > 0
+    study = results["study"]  # the committed results/, read from the repository root
+    assert study["found"] and "## The committed study by row" in report
+    rows = [figures for table in study["tables"].values() for figures in table.values()]
+    assert rows and all(0 <= f["training_seconds"] <= f["wall_seconds"] for f in rows)
+    assert all(f["evaluation_seconds"] == pytest.approx(f["wall_seconds"] - f["training_seconds"]) for f in rows)
     assert "## Scaling" in report and f"![scaling]({SCALING_FIGURE})" in report
     assert "## `python -m hybrid.train` by stage" in report and "## Argoverse 2 at scale" in report
     av2 = results["av2"]
