@@ -9,7 +9,8 @@ each of the study's three jobs gets, `params.yaml`):
   the same trained or not) driving ground-truth key positions, scenes/s in fp32 and under bf16 autocast,
   alternating, with the share of the fp32 rollout spent in the policy's forward and the largest position
   difference bf16 makes (on the initial weights: how far bf16 would move a committed number is only known
-  from a trained policy);
+  from a trained policy); and fp32 at other numbers of slots per policy forward, each checked for
+  trajectories identical to the default's;
 - `tracker_rollout`: the same rollout driven by the non-learned tracker, the env's own cost without a policy;
 - `dl_key_positions`: the default DL model's key positions (forward, decode, calibration), scenes/s, fp32
   and bf16.
@@ -38,6 +39,7 @@ from hybrid.data.synthetic.generate import generate_scenes
 from hybrid.dl.model import ModelOutput
 from hybrid.dl.module import TrajectoryModule
 from hybrid.dl.predictor import DLPredictor
+from hybrid.rl import rollout
 from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.rl.subscene import ground_truth_key_positions
 from hybrid.runtime import configure_threads
@@ -45,6 +47,7 @@ from hybrid.runtime import configure_threads
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 THREADS = 1  # one of the study's jobs
 PRECISIONS = ("fp32", "bf16")
+CHUNKS = (512, 2048, 8192)  # slots per policy forward (`hybrid.rl.rollout._POLICY_CHUNK`, default 2048)
 
 
 def default_config(row: str) -> Config:
@@ -107,7 +110,25 @@ def policy_rollout(cfg: Config, scenes: list[Scene], keys: KeyPositions, repeats
         "bf16_speedup": seconds["fp32"] / seconds["bf16"],
         "policy_share_fp32": policy_share,
         "bf16_max_abs_position_difference_m": float(np.nanmax(np.abs(fp32 - bf16))),
+        "default_chunk": rollout._POLICY_CHUNK,
+        "fp32_by_chunk": by_chunk(predictor, scenes, keys, fp32, repeats),
     }
+
+
+def by_chunk(
+    predictor: RLPredictor, scenes: list[Scene], keys: KeyPositions, reference: np.ndarray, repeats: int
+) -> dict[str, dict]:
+    """fp32 scenes/s at each of `CHUNKS` slots per policy forward, and whether the trajectories equal `reference`."""
+    default, figures = rollout._POLICY_CHUNK, {}
+    try:
+        for chunk in CHUNKS:
+            rollout._POLICY_CHUNK = chunk
+            seconds = statistics.median(_seconds(lambda: predictor.rollout(scenes, keys), repeats))
+            same = np.array_equal(predictor.rollout(scenes, keys).trajectories, reference, equal_nan=True)
+            figures[str(chunk)] = {"scenes_per_s": len(scenes) / seconds, "identical_to_default": same}
+    finally:
+        rollout._POLICY_CHUNK = default
+    return figures
 
 
 def tracker_rollout(cfg: Config, scenes: list[Scene], keys: KeyPositions, repeats: int) -> dict[str, float]:
