@@ -146,6 +146,15 @@ def eval_markdown(evaluation: dict) -> list[str]:
         f"| tracker rollout (the env alone) | {tracker['scenes_per_s']:.3g} | | | |",
         f"| DL key positions (default model) | {dl['fp32_scenes_per_s']:.3g} | {dl['bf16_scenes_per_s']:.3g} | "
         f"{dl['bf16_speedup']:.2f}× | {dl['bf16_max_abs_key_difference_m']:.3g} |",
+        "",
+        "The fp32 policy rollout by slots per policy forward (the default is "
+        f"{policy['default_chunk']}): "
+        + ", ".join(
+            f"{chunk}: {figures['scenes_per_s']:.3g} scenes/s"
+            f"{'' if figures['identical_to_default'] else ' (trajectories differ from the default)'}"
+            for chunk, figures in policy["fp32_by_chunk"].items()
+        )
+        + ".",
     ]
 
 
