@@ -170,7 +170,7 @@ def _seconds(function: Callable[[], object], repeats: int) -> list[float]:
 
 def run(quick: bool = False) -> dict:
     configure_threads(THREADS)
-    count, repeats = (20, 1) if quick else (200, 3)
+    count, repeats = (20, 1) if quick else (120, 3)
     scenes = generate_scenes(SyntheticConfig(), num_observed=20, num_future=30, dt=0.1, seed=0, count=count)
     policy_cfg, tracker_cfg, dl_cfg = (default_config(row) for row in ("transformer_kin", "tracker", "dl"))
     keys = ground_truth_key_positions(scenes, policy_cfg.rl.key_steps)
