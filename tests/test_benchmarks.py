@@ -50,7 +50,8 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
     assert study["found"] and "## The committed study by row" in report
     rows = [figures for table in study["tables"].values() for figures in table.values()]
     assert rows and all(0 <= f["training_seconds"] <= f["wall_seconds"] for f in rows)
-    assert all(f["evaluation_seconds"] == pytest.approx(f["wall_seconds"] - f["training_seconds"]) for f in rows)
+    assert all(0 < f["evaluation_seconds"] <= f["wall_seconds"] for f in rows)  # medians of per-run parts
+    assert any(f["training_seconds"] > 0 for f in rows) and study["first_run_to_last_seconds"] > 0
     assert "## Scaling" in report and f"![scaling]({SCALING_FIGURE})" in report
     assert "## `python -m hybrid.train` by stage" in report and "## Argoverse 2 at scale" in report
     av2 = results["av2"]
