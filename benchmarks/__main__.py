@@ -19,14 +19,25 @@ from pathlib import Path
 
 import torch
 
-from benchmarks import bench_av2, bench_dl, bench_pipeline, bench_rl, bench_scaling, bench_synthetic
+from benchmarks import (
+    bench_av2,
+    bench_dl,
+    bench_eval,
+    bench_pipeline,
+    bench_rl,
+    bench_scaling,
+    bench_study,
+    bench_synthetic,
+)
 
 SUITES = {
     "synthetic": bench_synthetic.run,
     "dl": bench_dl.run,
     "rl": bench_rl.run,
+    "eval": bench_eval.run,
     "scaling": bench_scaling.run,
     "pipeline": bench_pipeline.run,
+    "study": bench_study.run,
     "av2": bench_av2.run,
 }
 SCALING_FIGURE = "performance_scaling.png"  # beside performance.md
@@ -102,14 +113,49 @@ def markdown(results: dict) -> str:
     ]
     for name, value, target, met in targets(results):
         lines.append(f"| {name} | {value:.3g} | {target} | {'yes' if met else '**no**'} |")
+    if "eval" in results:
+        lines += eval_markdown(results["eval"])
     if "scaling" in results:
         lines += scaling_markdown(results["scaling"])
     if "pipeline" in results:
         lines += pipeline_markdown(results["pipeline"])
+    if "study" in results:
+        lines += study_markdown(results["study"])
     if "av2" in results:
         lines += av2_markdown(results["av2"])
     lines += ["", "## All figures", "", "```json", json.dumps(results, indent=2), "```", ""]
     return "\n".join(lines)
+
+
+def eval_markdown(evaluation: dict) -> list[str]:
+    policy, tracker, dl = evaluation["policy_rollout"], evaluation["tracker_rollout"], evaluation["dl_key_positions"]
+    return [
+        "",
+        "## Evaluation cost",
+        "",
+        f"Scoring {evaluation['scenes']} synthetic scenes ({evaluation['agents']} agents, one mode) at "
+        f"{evaluation['threads']} torch thread, median of {evaluation['repeats']} (`benchmarks/bench_eval.py`). "
+        "The rows run fp32; bf16 autocast is what it would buy.",
+        "",
+        "| piece | fp32 scenes/s | bf16 scenes/s | bf16 speed-up | largest bf16 difference, m |",
+        "|---|---|---|---|---|",
+        f"| Transformer policy rollout (`transformer_kin`, initial weights; policy forward "
+        f"{policy['policy_share_fp32']:.0%} of it) | {policy['fp32_scenes_per_s']:.3g} | "
+        f"{policy['bf16_scenes_per_s']:.3g} | {policy['bf16_speedup']:.2f}× | "
+        f"{policy['bf16_max_abs_position_difference_m']:.3g} |",
+        f"| tracker rollout (the env alone) | {tracker['scenes_per_s']:.3g} | | | |",
+        f"| DL key positions (default model) | {dl['fp32_scenes_per_s']:.3g} | {dl['bf16_scenes_per_s']:.3g} | "
+        f"{dl['bf16_speedup']:.2f}× | {dl['bf16_max_abs_key_difference_m']:.3g} |",
+        "",
+        "The fp32 policy rollout by slots per policy forward (the default is "
+        f"{policy['default_chunk']}): "
+        + ", ".join(
+            f"{chunk}: {figures['scenes_per_s']:.3g} scenes/s"
+            f"{'' if figures['identical_to_default'] else ' (trajectories differ from the default)'}"
+            for chunk, figures in policy["fp32_by_chunk"].items()
+        )
+        + ".",
+    ]
 
 
 def scaling_markdown(scaling: dict) -> list[str]:
@@ -151,6 +197,32 @@ def pipeline_markdown(pipeline: dict) -> list[str]:
     for row, seconds in pipeline["row_seconds"].items():
         trained = f"{training[row]:.0f} ({'DL' if row == 'dl' else 'RL'})" if row in training else ""
         lines.append(f"| {row} | {seconds:.0f} | {trained} |")
+    return lines
+
+
+def study_markdown(study: dict) -> list[str]:
+    lines = ["", "## The committed study by row", ""]
+    if not study.get("found"):
+        return [*lines, f"Not reported: {study['reason']} (see `benchmarks/bench_study.py`)."]
+    commits = ", ".join(f"`{commit[:7]}`" for commit in study["git_commits"])
+    lines += [
+        f"From `results/` (commit {commits}, profile {', '.join(study['profile'])}): "
+        f"{study['first_run_to_last_seconds'] / 60:.0f} minutes from the first run to the last. Minutes per row, "
+        "median over its seeds, each under the load of the sweep's three jobs on the machine's cores; training "
+        "is logged only by the job that trained the stage (`benchmarks/bench_study.py`).",
+        "",
+        "| table | row | seeds | wall | training (of it checkpoint evaluations) | evaluation |",
+        "|---|---|---|---|---|---|",
+    ]
+    for table, rows in study["tables"].items():
+        for row, figures in rows.items():
+            training = figures["training_seconds"] / 60
+            checkpoints = figures["checkpoint_eval_seconds"] / 60
+            trained = f"{training:.1f} ({checkpoints:.1f})" if training else "—"
+            lines.append(
+                f"| {table} | {row} | {figures['seeds']} | {figures['wall_seconds'] / 60:.1f} | {trained} | "
+                f"{figures['evaluation_seconds'] / 60:.1f} |"
+            )
     return lines
 
 
