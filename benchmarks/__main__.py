@@ -143,7 +143,7 @@ def eval_markdown(evaluation: dict) -> list[str]:
         f"{policy['policy_share_fp32']:.0%} of it) | {policy['fp32_scenes_per_s']:.3g} | "
         f"{policy['bf16_scenes_per_s']:.3g} | {policy['bf16_speedup']:.2f}× | "
         f"{policy['bf16_max_abs_position_difference_m']:.3g} |",
-        f"| tracker rollout (the env alone) | {tracker['scenes_per_s']:.3g} | | | |",
+        f"| tracker rollout (the env and the tracker, no policy) | {tracker['scenes_per_s']:.3g} | | | |",
         f"| DL key positions (default model) | {dl['fp32_scenes_per_s']:.3g} | {dl['bf16_scenes_per_s']:.3g} | "
         f"{dl['bf16_speedup']:.2f}× | {dl['bf16_max_abs_key_difference_m']:.3g} |",
         "",
