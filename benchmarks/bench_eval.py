@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from benchmarks.bench_dl import median_seconds
 from hybrid.config import Config
 from hybrid.core.prediction import KeyPositions
 from hybrid.data.config import SyntheticConfig
@@ -123,7 +124,7 @@ def by_chunk(
     try:
         for chunk in CHUNKS:
             rollout._POLICY_CHUNK = chunk
-            seconds = statistics.median(_seconds(lambda: predictor.rollout(scenes, keys), repeats))
+            seconds = median_seconds(lambda: predictor.rollout(scenes, keys), repeats, warmup=1)
             same = np.array_equal(predictor.rollout(scenes, keys).trajectories, reference, equal_nan=True)
             figures[str(chunk)] = {"scenes_per_s": len(scenes) / seconds, "identical_to_default": same}
     finally:
@@ -133,7 +134,7 @@ def by_chunk(
 
 def tracker_rollout(cfg: Config, scenes: list[Scene], keys: KeyPositions, repeats: int) -> dict[str, float]:
     tracker = TrackerPredictor(cfg.tracker, cfg.env, cfg.reward, cfg.rl)
-    seconds = statistics.median(_seconds(lambda: tracker.rollout(scenes, keys), repeats))
+    seconds = median_seconds(lambda: tracker.rollout(scenes, keys), repeats, warmup=1)
     return {"scenes_per_s": len(scenes) / seconds}
 
 
@@ -156,16 +157,6 @@ def dl_key_positions(cfg: Config, scenes: list[Scene], repeats: int) -> dict[str
         "bf16_speedup": seconds["fp32"] / seconds["bf16"],
         "bf16_max_abs_key_difference_m": float(np.abs(fp32 - bf16).max()),
     }
-
-
-def _seconds(function: Callable[[], object], repeats: int) -> list[float]:
-    function()
-    times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - started)
-    return times
 
 
 def run(quick: bool = False) -> dict:
