@@ -162,6 +162,8 @@ class StageRunner:
             return self._dl_row_name()
         if kind == "rl":
             return self._rl_row_name()
+        if kind == "hybrid":
+            return self._hybrid_row_name()
         return kind
 
     @ROWS.register("cv")
@@ -253,11 +255,10 @@ class StageRunner:
             untrained = RLPredictor.untrained(
                 cfg.policy, cfg.env, cfg.reward, cfg.rl, seed=cfg.seed, tracker_cfg=cfg.tracker
             )
+            subset = self.val[: cfg.rl.untrained_eval_scenes]  # the split's own order: the same for every row and seed
+            first = untrained.rollout(subset, self._ground_truth_keys(subset), f"RL rollouts {row}, untrained")
             initial = self._evaluate_split(
-                run,
-                "val_untrained",
-                untrained.rollout(self.val, keys, f"RL rollouts {row}, untrained").prediction(),
-                f"evaluation {row}, untrained",
+                run, "val_untrained", first.prediction(), f"evaluation {row}, untrained", scenes=subset
             )
             rollout = self._rl_predictor(run, row).rollout(self.val, keys, f"RL rollouts {row}, trained")
             extra = {f"val_untrained_{k}": v for k, v in initial.items()}
@@ -276,25 +277,26 @@ class StageRunner:
 
     @ROWS.register("hybrid")
     def _row_hybrid(self) -> None:
-        with self._row_run("hybrid") as run:
+        row = self._hybrid_row_name()
+        with self._row_run(row) as run:
             dl = self._dl_predictor(run)
             keys = self._key_positions(dl, run)
-            rl = self._rl_predictor(run, "hybrid")
-            rollout = rl.rollout(self.val, keys, "RL rollouts hybrid")
+            rl = self._rl_predictor(run, row)
+            rollout = rl.rollout(self.val, keys, f"RL rollouts {row}")
             prediction = rollout.prediction()
             extra = {
                 "val_goal_reach_rate": self._goal_reach(rollout.trajectories, keys),
                 "val_subscene_pairs_together": rollout.share_pairs_together,
             }
-            self._evaluate(run, "hybrid", prediction, extra)
+            self._evaluate(run, row, prediction, extra)
             if self.test:
                 test_keys = self._key_positions(dl, run, "test")
-                test_rollout = rl.rollout(self.test, test_keys, "RL rollouts, test")
+                test_rollout = rl.rollout(self.test, test_keys, f"RL rollouts {row}, test")
                 test_extra = {
                     "test_goal_reach_rate": self._goal_reach(test_rollout.trajectories, test_keys),
                     "test_subscene_pairs_together": test_rollout.share_pairs_together,
                 }
-                self._evaluate(run, "hybrid", test_rollout.prediction(), test_extra, split="test")
+                self._evaluate(run, row, test_rollout.prediction(), test_extra, split="test")
             dl_prediction = dl.predict(self.val)
             self._record(run, keys, rollout, dl_prediction)
             scenes = pick_scenes(self.val, min(3, len(self.val)))
@@ -440,6 +442,10 @@ class StageRunner:
     def _dl_row_name(self) -> str:
         return self.cfg.row_name or ("dl" if self.cfg.stage.name == "hybrid" else self.cfg.model.heterogeneity)
 
+    def _hybrid_row_name(self) -> str:
+        """`hybrid` with the paper's direct action, `hybrid_residual` with our residual one (README "Deviations")."""
+        return "hybrid_residual" if self.cfg.policy.action == "residual" else "hybrid"
+
     def _rl_row_name(self) -> str:
         cfg = self.cfg
         if cfg.row_name:
@@ -503,11 +509,17 @@ class StageRunner:
         self.results.setdefault(row, {}).update(metrics)
 
     def _evaluate_split(
-        self, run: Run, name: str, prediction: Prediction, label: str = "evaluation"
+        self,
+        run: Run,
+        name: str,
+        prediction: Prediction,
+        label: str = "evaluation",
+        scenes: list[Scene] | None = None,
     ) -> dict[str, float]:
-        """The means of `evaluate` on the split (`val` or `test`, by the prefix of `name`); its per-scene table
-        is logged as `per_scene/<name>.parquet`, so that the report can pair two rows scene by scene."""
-        scenes = self.data.splits[name.split("_")[0]]
+        """The means of `evaluate` on `scenes`, by default the whole split (`val` or `test`, by the prefix of
+        `name`); its per-scene table is logged as `per_scene/<name>.parquet`, so that the report can pair two
+        rows scene by scene (on the scenes both score)."""
+        scenes = self.data.splits[name.split("_")[0]] if scenes is None else scenes
         means, table = evaluate_scenes(prediction, scenes, self.cfg.eval, label)
         path = self._artifact_dir(run) / f"{name}.parquet"
         atomic_write(path, table.to_parquet(index=False))

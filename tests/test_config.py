@@ -11,7 +11,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
 from hybrid.config import register_configs, to_config
-from hybrid.stages import StageRunner, check_rows
+from hybrid.stages import StageRunner, check_rows, rl_output_dir
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 register_configs()
@@ -87,6 +87,18 @@ def test_rows_set_what_the_table_varies():
         assert to_config(_compose(f"row={row}")).model.heterogeneity == row
 
 
+def test_hybrid_residual_is_the_hybrid_on_table_3s_residual_policy():
+    """The main table's residual hybrid drives Table 3's residual policy: the same stage key, so a study trains it
+    once; only the hybrid row runs, under its own name, and row=main is the paper's job unchanged."""
+    hybrid = to_config(_compose("row=hybrid_residual"))
+    table3 = to_config(_compose("row=transformer_kin_residual"))
+    assert (hybrid.stage.name, hybrid.stage.rows) == ("hybrid", ["hybrid"])
+    assert rl_output_dir(hybrid) == rl_output_dir(table3)
+    assert StageRunner._hybrid_row_name(SimpleNamespace(cfg=hybrid)) == "hybrid_residual"
+    paper = to_config(_compose("row=main"))
+    assert paper == to_config(_compose()) and StageRunner._hybrid_row_name(SimpleNamespace(cfg=paper)) == "hybrid"
+
+
 @pytest.mark.parametrize(
     ("row", "stage", "rows"),
     [
@@ -116,7 +128,7 @@ def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
                 "seed": "0,1,2",
             },
         ),
-        ("main_table", "hybrid", {"seed": "0,1,2"}),
+        ("main_table", "hybrid", {"row": "main,hybrid_residual", "seed": "0,1,2"}),
         ("reward_weights", "rl", {"reward": "accuracy,paper,safety", "reward.alpha": "0.5,0.6,0.8,1.0"}),
     ],
 )

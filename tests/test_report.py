@@ -94,6 +94,7 @@ MAIN_MEANS = {
     "dl_nocalib_spline": 1.15,
     "dl_tracker": 1.05,
     "hybrid": 0.99,
+    "hybrid_residual": 0.8,
 }
 
 
@@ -166,9 +167,12 @@ def test_claims_json_has_every_claim_with_its_interval(study):
     entries = json.loads((study / "reports_store" / "claims.json").read_text())
     assert all(set(e) >= JSON_KEYS for e in entries)
     by_claim = {e["claim"]: e for e in entries}
-    # the specs have the tracker and dl_tracker rows: their claims are listed
-    assert sum("tracker" in claim for claim in by_claim) == 2
-    assert len(entries) == 12 + 4
+    # the specs have the tracker and dl_tracker rows: their claims are listed (Table 3's, the paper's hybrid's and
+    # the residual hybrid's)
+    assert sum("tracker" in claim for claim in by_claim) == 3
+    assert len(entries) == 12 + 9
+    residual = by_claim["Hybrid, residual variant (our check): the residual action improves on the paper's hybrid"]
+    assert residual["verdict"] == "replicated" and residual["n_seeds"] == 2  # fabricated means 0.8 vs 0.99
     kin = by_claim["RL: the kinematic model improves accuracy (Transformer PPO)"]
     assert kin["verdict"] == "replicated" and kin["n_seeds"] == 2 and kin["n_scenes"] == NUM_SCENES
     assert kin["ci_low"] <= kin["effect"] <= kin["ci_high"]

@@ -106,9 +106,8 @@ def test_dl_stage_trains_on_replicated_argoverse2(workspace, shared_data, tmp_pa
 
 
 def test_rl_table_sweep_logs_every_row_once_and_a_readable_recording(workspace):
-    result = train(
-        workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900
-    )
+    sweep = ("ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", "rl.untrained_eval_scenes=6")
+    result = train(workspace, *sweep, multirun=True, timeout=900)
     client, found = runs(workspace, "rl_table", ablation="rl_table")
     names = sorted(r.info.run_name for r in found)
     # the spline and tracker references read no policy: one run of each serves the sweep's seven jobs
@@ -139,6 +138,13 @@ def test_rl_table_sweep_logs_every_row_once_and_a_readable_recording(workspace):
     )
     per_scene = {a.path for a in client.list_artifacts(paper_row.info.run_id, "per_scene")}
     assert per_scene == {"per_scene/val.parquet", "per_scene/val_untrained.parquet"}
+    scored = {  # the untrained policy on the first rl.untrained_eval_scenes val scenes, the trained one on all 20
+        name: pd.read_parquet(client.download_artifacts(paper_row.info.run_id, f"per_scene/{name}.parquet"))
+        for name in ("val", "val_untrained")
+    }
+    assert scored["val"]["scene_id"].nunique() == 20
+    untrained = set(scored["val_untrained"]["scene_id"])
+    assert len(untrained) == 6 and untrained < set(scored["val"]["scene_id"])
     local = client.download_artifacts(paper_row.info.run_id, "rerun/rollouts.rrd", str(workspace))
     entities = {str(chunk.entity_path) for chunk in rr.chunk.RrdReader(local).stream()}
     assert any(e.endswith("/rl/agents") for e in entities) and any(e.endswith("/map/centerlines") for e in entities)
@@ -147,9 +153,7 @@ def test_rl_table_sweep_logs_every_row_once_and_a_readable_recording(workspace):
     assert sorted(skipped_rows(result)) == sorted(references * (len(policies) - 1))
 
     # rerunning the finished sweep skips each of its 7 jobs' 3 rows and logs no new row run
-    again = train(
-        workspace, "ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", multirun=True, timeout=900
-    )
+    again = train(workspace, *sweep, multirun=True, timeout=900)
     assert sorted(skipped_rows(again)) == sorted([*policies, *references * len(policies)])
     _, after = runs(workspace, "rl_table", ablation="rl_table")
     assert sorted(r.info.run_id for r in after) == sorted(r.info.run_id for r in found)
@@ -190,3 +194,20 @@ def test_default_command_runs_the_hybrid_stage_with_a_recording(workspace):
     assert console.count("Seed set to 0") <= 1 and console.count("DL stage: reusing") <= 1
     assert f"parent run: {hybrid.data.tags['mlflow.parentRunId']}" in result.stdout
     assert f"-r {hybrid.info.run_id} -a rerun/rollouts.rrd" in result.stdout
+
+
+def test_main_table_sweep_runs_the_paper_job_and_the_residual_hybrid(workspace):
+    """ablation=main_table: every row with the paper's settings (row=main) and the hybrid on the residual policy
+    (row=hybrid_residual), each seed's rows under the sweep's one parent."""
+    overrides = ("ablation=main_table", "seed=0", *SMALL, "trainer.max_epochs=1", "rl.total_timesteps=1024")
+    train(workspace, *overrides, multirun=True, timeout=900)
+    _, found = runs(workspace, "main_table", ablation="main_table")
+    rows = ("cv", "lane_follow", "dl", "dl_spline", "dl_nocalib_spline", "dl_tracker", "hybrid", "hybrid_residual")
+    assert sorted(r.info.run_name for r in found) == sorted(f"{row}/seed0" for row in rows)
+    assert len({r.data.tags["mlflow.parentRunId"] for r in found}) == 1
+    by_row = {r.data.tags["row"]: r for r in found}
+    for row in ("hybrid", "hybrid_residual"):
+        assert VAL_KEYS | {"test_minADE", "val_goal_reach_rate", "val_subscene_pairs_together"} <= set(
+            by_row[row].data.metrics
+        )
+    assert by_row["hybrid"].data.tags["config_hash"] != by_row["hybrid_residual"].data.tags["config_hash"]

@@ -11,4 +11,5 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      row: main,hybrid_residual  # every row with the paper's settings; the hybrid on the residual policy
       seed: 0,1,2

@@ -24,3 +24,6 @@ rl:
   batch_size: 256
   n_epochs: 5
   learning_rate: 3.0e-4
+  # the untrained policy's check (split val_untrained) on the first 250 val scenes: its effects are 0.9-1.8 m
+  # against a detectable 0.2-0.4 m on 1000 scenes, and its 1000-scene rollouts were about an eighth of the study
+  untrained_eval_scenes: 250

@@ -4,8 +4,6 @@ weights:  # reward.weights.<term>, by the names of hybrid/rl/reward.py TERMS
   goal: 0.6
   smooth: 0.1
   collision: 0.5
-alpha: 0.6
-goal_form: interpolated  # the paper's printed form: key (README, "Deviations")
-# m, our choice: the paper prints the heat map as a standard normal, without a width in metres
-goal_sigma: 2.0
-smooth_form: penalty
+# alpha (0.6), goal_form (interpolated; the paper's printed form is `key`, README "Deviations") and goal_sigma
+# (2 m, our choice: the paper prints the heat map as a standard normal, without a width in metres) are
+# RewardConfig's defaults (hybrid/rl/config.py)

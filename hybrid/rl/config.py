@@ -178,6 +178,9 @@ class RLConfig:
     # checkpoint_val_minADE); 0 turns them off
     checkpoint_eval_every: int = 10_000
     checkpoint_eval_scenes: int = 50  # the first val scenes (the split's own order: the same for every seed)
+    # the first val scenes the untrained policy is scored on (split val_untrained, the "beats its own
+    # initialisation" checks); None: all of them
+    untrained_eval_scenes: int | None = None
 
     def __post_init__(self) -> None:
         check_range("rl.train_fraction", self.train_fraction, 0.0, 1.0)
@@ -210,3 +213,5 @@ class RLConfig:
             )
         check_range("rl.checkpoint_eval_every", self.checkpoint_eval_every, 0)
         check_range("rl.checkpoint_eval_scenes", self.checkpoint_eval_scenes, 1)
+        if self.untrained_eval_scenes is not None:
+            check_range("rl.untrained_eval_scenes", self.untrained_eval_scenes, 1)
