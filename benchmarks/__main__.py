@@ -209,7 +209,8 @@ def study_markdown(study: dict) -> list[str]:
         f"From `results/` (commit {commits}, profile {', '.join(study['profile'])}): "
         f"{study['first_run_to_last_seconds'] / 60:.0f} minutes from the first run to the last. Minutes per row, "
         "median over its seeds, each under the load of the sweep's three jobs on the machine's cores; training "
-        "is logged only by the job that trained the stage (`benchmarks/bench_study.py`).",
+        "is logged only by the job that trained the stage, so a row whose stage came from the stage cache or "
+        "from another job shows — (`benchmarks/bench_study.py`).",
         "",
         "| table | row | seeds | wall | training (of it checkpoint evaluations) | evaluation |",
         "|---|---|---|---|---|---|",
