@@ -35,7 +35,7 @@ class TrackingConfig:
     experiment: str = "hybrid"  # one experiment per ablation or table
     ablation: str | None = None  # tag of every run of a table's sweep
     rerun_scenes: int = 8
-    skip_finished: bool = True  # a row whose finished run (same config hash and commit) exists is not rerun
+    skip_finished: bool = True  # a row whose finished run (same config, data and code closure) exists is not rerun
 
     def __post_init__(self) -> None:
         check_range("tracking.rerun_scenes", self.rerun_scenes, 0, 1000)

@@ -15,6 +15,7 @@ import dataclasses
 import hashlib
 import os
 import shlex
+from collections.abc import Callable
 from pathlib import Path
 
 import hydra
@@ -25,6 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 from hybrid.config import Config, register_configs, to_config
 from hybrid.core.errors import UserError, exit_on_user_error
 from hybrid.core.prediction import Prediction
+from hybrid.core.registry import Registry
 from hybrid.core.validation import ConfigError
 from hybrid.data.scene import Scene
 from hybrid.data.sources import load_prediction_scenes
@@ -39,7 +41,6 @@ from hybrid.tracking.runs import Tracker, run_name, tracking_uri
 
 register_configs()
 
-PREDICTOR_ROWS = ("cv", "lane_follow", "dl", "hybrid")
 DL_ARTIFACT = "dl/best.ckpt"  # where StageRunner logs the trained stages
 RL_ARTIFACT = "rl/policy.zip"
 
@@ -60,13 +61,39 @@ class TrainedStage:
     origin: dict[str, str]  # for the manifest: the source run, or the stage directories (config hashes)
 
 
+@dataclasses.dataclass(frozen=True)
+class PredictorRow:
+    """How a row predicts a test set: the trained stages it reads and the call that predicts with them.
+
+    :param stages: the trained stages it needs, from "dl" and "rl" (none for a heuristic)
+    :param predict: (config, trained stages or None, scenes) -> the K futures of every agent
+    """
+
+    stages: tuple[str, ...]
+    predict: Callable[[Config, TrainedStage | None, list[Scene]], Prediction]
+
+
+# the rows `hybrid.predict` can predict with: a subset of `hybrid.stages.ROWS` (a new one is one more entry)
+PREDICTOR_ROWS: Registry[PredictorRow] = Registry("row")
+PREDICTOR_ROWS.register("cv")(
+    PredictorRow((), lambda config, _, scenes: ConstantVelocityPredictor(config.model.num_modes).predict(scenes))
+)
+PREDICTOR_ROWS.register("lane_follow")(
+    PredictorRow((), lambda config, _, scenes: LaneFollowingPredictor(config.model.num_modes).predict(scenes))
+)
+PREDICTOR_ROWS.register("dl")(PredictorRow(("dl",), lambda _, stage, scenes: stage.dl.predict(scenes)))
+PREDICTOR_ROWS.register("hybrid")(
+    PredictorRow(("dl", "rl"), lambda _, stage, scenes: stage.rl.predict(scenes, stage.dl.key_positions(scenes)[0]))
+)
+
+
 def predictor_row(config: Config) -> str:
     """The one row to predict with: `row=<row>` selects a stage holding just that row."""
     rows = config.stage.rows
-    if len(rows) != 1 or rows[0] not in PREDICTOR_ROWS:
+    if len(rows) != 1 or rows[0] not in PREDICTOR_ROWS.names():
         raise ConfigError(
             f"config key 'stage.rows' = {rows}: hybrid.predict predicts with one row; "
-            f"pass row={'|'.join(PREDICTOR_ROWS)}"
+            f"pass row={'|'.join(PREDICTOR_ROWS.names())}"
         )
     return rows[0]
 
@@ -84,7 +111,7 @@ def trained_stage(config: Config, row: str, command: str, tracker: Tracker) -> T
         origin = {"source_run_id": config.predict.run_id}
     else:
         dl = dl_output_dir(config) / "best.ckpt"
-        rl = rl_output_dir(config) / "policy.zip" if row == "hybrid" else None
+        rl = rl_output_dir(config) / "policy.zip" if "rl" in PREDICTOR_ROWS[row].stages else None
         for stage, path in (("DL", dl), ("RL", rl)):
             if path is not None and not path.exists():
                 raise MissingTrainedStage(
@@ -107,7 +134,7 @@ def _stage_of_run(config: Config, row: str, tracker: Tracker) -> tuple[Path, Pat
     run_id = config.predict.run_id
     destination = Path(config.work_dir) / "predict" / run_id
     destination.mkdir(parents=True, exist_ok=True)
-    wanted = [DL_ARTIFACT, "config.yaml"] + ([RL_ARTIFACT] if row == "hybrid" else [])
+    wanted = [DL_ARTIFACT, "config.yaml"] + ([RL_ARTIFACT] if "rl" in PREDICTOR_ROWS[row].stages else [])
     local = {}
     for artifact in wanted:
         try:
@@ -123,14 +150,7 @@ def _stage_of_run(config: Config, row: str, tracker: Tracker) -> tuple[Path, Pat
 
 def predict(config: Config, row: str, stage: TrainedStage | None, scenes: list[Scene]) -> Prediction:
     """The row's K futures of every agent observed at the current step, in the world frame."""
-    if row == "cv":
-        return ConstantVelocityPredictor(num_modes=config.model.num_modes).predict(scenes)
-    if row == "lane_follow":
-        return LaneFollowingPredictor(num_modes=config.model.num_modes).predict(scenes)
-    if stage.rl is None:
-        return stage.dl.predict(scenes)
-    keys, _ = stage.dl.key_positions(scenes)
-    return stage.rl.predict(scenes, keys)
+    return PREDICTOR_ROWS[row].predict(config, stage, scenes)
 
 
 def file_sha256(path: Path) -> str:
@@ -155,7 +175,7 @@ def run_predict(config: Config, row: str, config_yaml: str, task_overrides: list
     tags = {"stage": "predict", "predicted_row": row, "data": config.data.name, "profile": config.profile_name}
     with tracker.row_run("predict", config.seed, tags, dataclasses.asdict(config), config_yaml) as run:
         stage, num_modes = None, config.model.num_modes
-        if row in ("dl", "hybrid"):
+        if PREDICTOR_ROWS[row].stages:
             stage = trained_stage(config, row, train_command(task_overrides), tracker)
             num_modes = stage.dl.model_cfg.num_modes
             modes_key = f"model.num_modes of the trained DL stage ({stage.origin})"

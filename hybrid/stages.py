@@ -7,6 +7,7 @@ where the hash covers exactly the config the output depends on; a matching outpu
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import shutil
 import time
@@ -35,7 +36,7 @@ from hybrid.rl.policy import POLICIES
 from hybrid.rl.reward import total_reward
 from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.tracking.recording import RecordedRollout, pick_scenes, record
-from hybrid.tracking.runs import Run, Tracker, dataset_input, git_state, run_name
+from hybrid.tracking.runs import Run, Tracker, dataset_input, run_name
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +57,16 @@ class NonFiniteResult(UserError):
 # what each stage's outputs are built by: their import closures key the outputs (hybrid/core/hashing.py)
 DL_STAGE_MODULES = ("hybrid.dl.train", "hybrid.dl.predictor")
 RL_STAGE_MODULES = ("hybrid.rl.ppo", "hybrid.rl.rollout")
+# what scores a row: this module's closure (every stage, predictor, metric and the run logging), so a row's
+# finished run is reused until code it runs changes, whatever else a commit touches (reports, predict, docs)
+ROW_MODULES = (__name__,)
+RL_TRAINING_LOG = "training_log.json"  # beside policy.zip: the metrics its training logged, replayed on reuse
 KEY_LENGTH = 16  # hex digits of a stage output's folder name and of a row's config hash
+
+
+def row_code_hash() -> str:
+    """The code part of a row's key: the source of every module that scoring a row can run."""
+    return code_hash(*ROW_MODULES)[:KEY_LENGTH]
 
 
 def dl_output_dir(cfg: Config) -> Path:
@@ -110,8 +120,8 @@ class StageRunner:
         self._dl = None  # the DL predictor, once a row has trained or loaded it
         config = dataclasses.asdict(cfg)
         config.pop("tracking")
-        self.commit = git_state()["git_commit"]
-        self.config_hash = config_hash(config, self.commit)[:KEY_LENGTH]
+        self.code_hash = row_code_hash()
+        self.config_hash = config_hash(config, self.code_hash, self.data.manifest_hash)[:KEY_LENGTH]
         self.reference_hash: str | None = None  # of the reference row being run, None for any other row
 
     # ---- rows -------------------------------------------------------------------------------
@@ -146,7 +156,7 @@ class StageRunner:
         the stage, so the jobs of a sweep that differ elsewhere find the one run of it, while a job of
         another stage logs its own; None for a row that reads the job's model, policy or reward."""
         cfg = self.cfg
-        common = (kind, cfg.stage.name, cfg.data, cfg.eval, cfg.seed, self.commit)
+        common = (kind, cfg.stage.name, cfg.data, cfg.eval, cfg.seed, self.code_hash, self.data.manifest_hash)
         if kind in ("cv", "lane_follow"):
             return config_hash(*common, cfg.model.num_modes)[:KEY_LENGTH]
         if kind == "spline":
@@ -368,34 +378,48 @@ class StageRunner:
         return RLPredictor(model, cfg.policy, cfg.env, cfg.reward, cfg.rl, tracker_cfg=cfg.tracker)
 
     def _ensure_rl_policy(self, model: Path, run: Run, row: str) -> None:
+        """Train the policy unless its stage output is complete (the model and the log of its training, which a
+        reusing run replays, so that its reward and checkpoint curves are the ones the policy was trained with)."""
         from hybrid.rl.ppo import train_policy
 
         cfg = self.cfg
-        if model.exists():
+        training_log = model.with_name(RL_TRAINING_LOG)
+        if model.exists() and training_log.exists():
             log.info("RL stage: reusing %s", model)
-        else:
-            log.info("RL stage: training PPO for %d agent-steps", cfg.rl.total_timesteps)
-            started = time.perf_counter()
-            trained = train_policy(
-                self.data.splits["train"],
-                None,
-                cfg.policy,
-                cfg.env,
-                cfg.reward,
-                cfg.rl,
-                seed=cfg.seed,
-                out_dir=model.parent,
-                log_metrics=run.log_metrics,
-                label=f"PPO {run_name(self._rl_row_name(), cfg.seed)}",
-                evaluate_checkpoint=self._checkpoint_evaluator(),
-                tracker_cfg=cfg.tracker,
-            )
-            if trained != model:
-                trained.replace(model)
-            trained_metrics = {"rl_train_seconds": time.perf_counter() - started}
-            if cfg.rl.checkpoint_eval_every > 0:  # the subset size behind checkpoint_val_minADE (the report's n_scenes)
-                trained_metrics["checkpoint_val_scenes"] = float(min(cfg.rl.checkpoint_eval_scenes, len(self.val)))
-            run.log_metrics(trained_metrics)
+            for entry in json.loads(training_log.read_text()):  # the curves, not the training time: none was spent
+                run.log_metrics({k: v for k, v in entry["metrics"].items() if k != "rl_train_seconds"}, entry["step"])
+            run.set_tags({"rl_stage": "reused"})
+            return
+        log.info("RL stage: training PPO for %d agent-steps", cfg.rl.total_timesteps)
+        logged: list[dict] = []
+
+        def log_metrics(metrics: dict[str, float], step: int = 0) -> None:
+            logged.append({"metrics": {k: float(v) for k, v in metrics.items() if v is not None}, "step": int(step)})
+            run.log_metrics(metrics, step)
+
+        started = time.perf_counter()
+        trained = train_policy(
+            self.data.splits["train"],
+            None,
+            cfg.policy,
+            cfg.env,
+            cfg.reward,
+            cfg.rl,
+            seed=cfg.seed,
+            out_dir=model.parent,
+            log_metrics=log_metrics,
+            label=f"PPO {run_name(self._rl_row_name(), cfg.seed)}",
+            evaluate_checkpoint=self._checkpoint_evaluator(),
+            tracker_cfg=cfg.tracker,
+        )
+        if trained != model:
+            trained.replace(model)
+        trained_metrics = {"rl_train_seconds": time.perf_counter() - started}
+        if cfg.rl.checkpoint_eval_every > 0:  # the subset size behind checkpoint_val_minADE (the report's n_scenes)
+            trained_metrics["checkpoint_val_scenes"] = float(min(cfg.rl.checkpoint_eval_scenes, len(self.val)))
+        log_metrics(trained_metrics)
+        atomic_write(training_log, json.dumps(logged).encode())  # last: its presence marks the output complete
+        run.set_tags({"rl_stage": "trained"})
 
     def _checkpoint_evaluator(self):
         """Val minADE of a policy mid-training: deterministic rollouts with ground-truth keys on the first
@@ -466,6 +490,7 @@ class StageRunner:
             "data": cfg.data.name,
             "data_manifest": self.data.manifest_hash,
             "config_hash": self.config_hash,
+            "code_hash": self.code_hash,
         }
         if self.reference_hash is not None:
             tags["reference_hash"] = self.reference_hash

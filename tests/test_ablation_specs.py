@@ -59,4 +59,4 @@ def test_every_claim_compares_two_rows_of_its_spec(spec):
 
 
 def test_predict_rows_are_registered_rows():
-    assert set(PREDICTOR_ROWS) <= set(ROWS.names())
+    assert set(PREDICTOR_ROWS.names()) <= set(ROWS.names())

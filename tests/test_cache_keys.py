@@ -18,7 +18,7 @@ from hybrid.config import Config
 from hybrid.core import hashing
 from hybrid.data.config import DataConfig
 from hybrid.data.sources import load_splits
-from hybrid.stages import dl_output_dir, rl_output_dir
+from hybrid.stages import dl_output_dir, rl_output_dir, row_code_hash
 
 AV1_FILES = ("2645.csv", "3700.csv", "3828.csv")
 
@@ -144,3 +144,15 @@ def test_data_cache_key_follows_the_generator_config(tmp_path: Path, monkeypatch
     moved = dataclasses.replace(config, num_workers=3)
     assert load_splits(moved, progress=False).manifest_hash == first.manifest_hash
     assert calls == [40] * once + [12] * once
+
+
+def test_a_row_key_follows_the_code_that_scores_it_not_the_commit(package_copy: Path):
+    first = row_code_hash()
+    edit(package_copy / "report.py")  # builds tables from finished runs
+    edit(package_copy / "predict.py")  # writes leaderboard files
+    assert row_code_hash() == first  # a finished row stays reusable
+    edit(package_copy / "eval" / "metrics.py")  # scores every row
+    assert row_code_hash() != first
+    second = row_code_hash()
+    edit(package_copy / "tracking" / "runs.py")  # logs every row
+    assert row_code_hash() != second

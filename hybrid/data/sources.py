@@ -20,6 +20,7 @@ size holds about one shard per split. The splits come back as lazy `SceneShards`
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import functools
 import itertools
@@ -68,22 +69,22 @@ class LoadedData:
     cache_dir: Path
 
 
-class SceneSource:
+class SceneSource(abc.ABC):
     """A `data.name`: what it needs in the config, what keys its cache, and how it writes its scenes."""
 
     reads_files: ClassVar[bool]  # its scenes come from files under `data.root` (which it then needs)
     unused_keys: ClassVar[tuple[str, ...]]  # `data.*` keys it never reads, left out of the cache key
     takes_map_root: ClassVar[bool] = False  # `data.map_root` (separate map files) applies to it
 
+    @abc.abstractmethod
     def inputs(self, cfg: DataConfig) -> tuple[dict[str, list[Path]], list]:
         """The input items of each split and their fingerprint, the input part of the cache key."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def write(
         self, cfg: DataConfig, items: dict[str, list[Path]], add: Callable[[str, Scene], None], progress: bool
     ) -> SkipReport:
         """`add(split, scene)` every scene of every split, in order; the bad inputs that were skipped."""
-        raise NotImplementedError
 
 
 SOURCES: Registry[type[SceneSource]] = Registry("data.name")
@@ -95,9 +96,9 @@ class GeneratedSource(SceneSource):
     reads_files = False
     unused_keys = ("root",)
 
+    @abc.abstractmethod
     def generate(self, cfg: DataConfig, seed: int, count: int, progress: bool) -> list[Scene]:
         """`count` scenes of one split from its `seed`."""
-        raise NotImplementedError
 
     def inputs(self, cfg: DataConfig) -> tuple[dict[str, list[Path]], list]:
         return {}, []
@@ -130,13 +131,13 @@ class FileSource(SceneSource):
     unused_keys = ("synthetic",)
     dt: ClassVar[float]  # s, the release's sampling step, which `data.dt` must match
 
+    @abc.abstractmethod
     def list_items(self, directory: Path) -> list[Path]:
         """The sorted items (files or folders, one scenario each) under `directory`."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def load(self, path: Path, num_observed: int, num_future: int, require_future: bool) -> Scene:
         """One item as a scene; a DataError names the file and the field when it is bad."""
-        raise NotImplementedError
 
     def check_dt(self, cfg: DataConfig) -> None:
         if not math.isclose(cfg.dt, self.dt):

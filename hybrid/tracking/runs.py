@@ -187,9 +187,12 @@ def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
     return flat
 
 
-def git_state() -> dict[str, str]:
-    """The commit of the checkout that holds this package, wherever the command was started from."""
-    source = Path(__file__).resolve().parent
+PIPELINE_OUTPUTS = ("dvc.lock", "metrics", "reports", "results")  # written by `dvc repro`, not code
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def git_state(source: Path = PACKAGE_DIR) -> dict[str, str]:
+    """The commit of the checkout that holds `source` (this package), wherever the command was started from."""
 
     def git(*args: str) -> str:
         try:
@@ -198,7 +201,9 @@ def git_state() -> dict[str, str]:
             return ""
 
     commit = git("rev-parse", "HEAD") or "unknown"
-    dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
+    # what the pipeline itself rewrites while it runs (dvc.lock, the tables) leaves the source clean
+    outputs = [f":(top,exclude){path}" for path in PIPELINE_OUTPUTS]
+    dirty = bool(git("status", "--porcelain", "--untracked-files=no", "--", ":(top)", *outputs))
     return {"git_commit": commit, "git_dirty": str(dirty).lower()}
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,7 @@ from hybrid.tracking.runs import (
     child_metrics,
     dataset_input,
     flatten,
+    git_state,
     prepare_experiment,
     recording_runs,
     tracking_uri,
@@ -132,3 +134,23 @@ def test_where_to_look_names_the_parent_the_ui_and_each_recording(tmp_path):
     server = Recording(run.run_id, "mlflow-artifacts:/1/abc/artifacts/rerun/rollouts.rrd")
     assert server.local_path is None  # a server's artifact: downloaded, not opened in place
     assert "rerun mlflow-artifacts" not in where_to_look("http://host:5000", "table", "p", {"r/seed0": server})
+
+
+def test_a_checkout_is_dirty_when_its_source_changed_not_when_the_pipeline_rewrote_its_outputs(tmp_path: Path):
+    def git(*args: str) -> None:
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "hybrid").mkdir()
+    (tmp_path / "metrics").mkdir()
+    for name in ("hybrid/stages.py", "dvc.lock", "metrics/main_table.json"):
+        (tmp_path / name).write_text("before\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "base")
+    source = tmp_path / "hybrid"
+    assert git_state(source)["git_dirty"] == "false"
+    (tmp_path / "dvc.lock").write_text("after\n")  # what `dvc repro` rewrites while the rows run
+    (tmp_path / "metrics" / "main_table.json").write_text("after\n")
+    assert git_state(source)["git_dirty"] == "false"
+    (tmp_path / "hybrid" / "stages.py").write_text("after\n")
+    assert git_state(source)["git_dirty"] == "true"
