@@ -43,6 +43,8 @@ stages:
     cmd: >-
       python -m hybrid.train -m ablation=rl_table profile=${profile} seed=${seeds}
       hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
+      && python -m hybrid.train -m ablation=rl_table_paper_rows profile=${profile} seed=${paper_rl_seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics rl_table --metrics-out metrics/rl_table.json --profile ${profile}
     deps:
       - .cache/data
@@ -51,6 +53,7 @@ stages:
     params:
       - profile
       - seeds
+      - paper_rl_seeds
       - jobs
       - threads
     metrics:
