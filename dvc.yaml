@@ -1,4 +1,4 @@
-# The whole study: data → Table 2 → Table 3 → reward grid → Table 1 → reports/.
+# The whole study: data → Table 2 → Table 3 → reward grid → Table 1 → Table 1 on the dense preset → reports/.
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
 # the whole conf/ tree (a profile or a default it composes changes what every stage computes). A rerun
 # stage is cheap where nothing it uses changed: stage outputs are cached under .cache/stages by config hash and
@@ -15,11 +15,10 @@ stages:
       - conf/profile
     params:
       - profile
-    outs:
-      - .cache/data:
-          cache: false
-          persist: true
     metrics:
+      # the data's identity (its manifest hash) and its card's numbers; the table stages depend on this file, not on
+      # the cache folder: .cache/data also holds the caches of other configs (the dense preset's stage writes its
+      # own there), and a fresh machine rebuilds the same scenes under the same manifest hash
       - metrics/data.json:
           cache: false
   dl_table:
@@ -28,7 +27,7 @@ stages:
       hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics dl_table --metrics-out metrics/dl_table.json --profile ${profile}
     deps:
-      - .cache/data
+      - metrics/data.json
       - hybrid
       - conf
     params:
@@ -47,7 +46,7 @@ stages:
       hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics rl_table --metrics-out metrics/rl_table.json --profile ${profile}
     deps:
-      - .cache/data
+      - metrics/data.json
       - hybrid
       - conf
     params:
@@ -65,7 +64,7 @@ stages:
       hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics reward_weights --metrics-out metrics/reward_weights.json --profile ${profile}
     deps:
-      - .cache/data
+      - metrics/data.json
       - hybrid
       - conf
     params:
@@ -81,7 +80,7 @@ stages:
       hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
       && python -m hybrid.report --metrics main_table --metrics-out metrics/main_table.json --profile ${profile}
     deps:
-      - .cache/data
+      - metrics/data.json
       - hybrid
       - conf
     params:
@@ -92,10 +91,26 @@ stages:
     metrics:
       - metrics/main_table.json:
           cache: false
+  main_table_dense:
+    # Table 1 on the dense-interaction preset (data=synthetic_dense), where scene compatibility is measurable: its
+    # own DL stage and policies, trained on that preset's train split. It prepares its data itself (in .cache/data)
+    cmd: >-
+      python -m hybrid.train -m ablation=main_table_dense profile=${profile} seed=${seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
+      && python -m hybrid.report --metrics main_table_dense --metrics-out metrics/main_table_dense.json --profile ${profile}
+    deps:
+      - hybrid
+      - conf
+    params:
+      - profile
+      - seeds
+      - jobs
+      - threads
+    metrics:
+      - metrics/main_table_dense.json:
+          cache: false
   report:
-    # the dense-interaction table (ablation=main_table_dense) is not in the study: one seed of it would add about
-    # 35 minutes on 2 cores (estimated from this study's row costs). README, "The whole study with DVC"
-    cmd: python -m hybrid.report --profile ${profile} --tables dl_table,rl_table,reward_weights,main_table
+    cmd: python -m hybrid.report --profile ${profile}
     params:
       - profile
     deps:
@@ -105,8 +120,11 @@ stages:
       - metrics/rl_table.json
       - metrics/reward_weights.json
       - metrics/main_table.json
+      - metrics/main_table_dense.json
     outs:
       - reports/table1_main.md:
+          cache: false
+      - reports/table1_main_dense.md:
           cache: false
       - reports/table2_dl_heterogeneity.md:
           cache: false
