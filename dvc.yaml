@@ -136,8 +136,9 @@ stages:
           cache: false
       - reports/claims.json:
           cache: false
-      - results:
+      - results:  # read back as well: the tables whose runs the store lacks come from here, so dvc keeps it
           cache: false
+          persist: true
       - reports/README.md:
           cache: false
     plots:

@@ -23,9 +23,13 @@ claims:
   - {claim: "Hybrid improves DAC over DL-only (focal agent, every mode)", better: hybrid, worse: dl, metric: DAC}
   - {claim: "Hybrid improves scene compatibility (collision rate) over DL-only", better: hybrid, worse: dl,
      metric: collision_rate}
+  - {claim: "Hybrid improves scene compatibility (overlap rate) over DL-only", better: hybrid, worse: dl,
+     metric: overlap_rate}
   - {claim: "Hybrid: the learned RL stage beats a non-learned tracker on the same DL key positions", better: hybrid,
      worse: dl_tracker, metric: minADE}
   - {claim: "DL (our check): the DL stage beats constant velocity", better: dl, worse: cv, metric: minFDE}
+  - {claim: "Hybrid (our check): the RL stage lowers the collision rate against the spline through the same DL
+       key positions", better: hybrid, worse: dl_spline, metric: collision_rate}
   - {claim: "Hybrid, residual variant (ours): improves DAC over DL-only", better: hybrid_residual, worse: dl,
      metric: DAC}
   - {claim: "Hybrid, residual variant (ours): improves scene compatibility (collision rate) over DL-only",
@@ -34,5 +38,7 @@ claims:
        key positions", better: hybrid_residual, worse: dl_tracker, metric: minADE}
   - {claim: "Hybrid, residual variant (our check): beats the spline through the same DL key positions",
      better: hybrid_residual, worse: dl_spline, metric: minFDE}
+  - {claim: "Hybrid, residual variant (our check): the RL stage lowers the collision rate against the spline
+       through the same DL key positions", better: hybrid_residual, worse: dl_spline, metric: collision_rate}
   - {claim: "Hybrid, residual variant (our check): the residual action improves on the paper's hybrid",
      better: hybrid_residual, worse: hybrid, metric: minADE}

@@ -20,19 +20,25 @@ rows:
     paper: {minADE: 0.8046, minFDE: 1.2461, MR: 0.1392, DAC: 0.9905}
   - {key: hybrid_residual, label: "Hybrid DL + RL, residual on the tracker, spline path (our variant)"}
 claims:
-  - {claim: "Hybrid improves DAC over DL-only (focal agent, every mode)", better: hybrid, worse: dl, metric: DAC}
-  - {claim: "Hybrid improves scene compatibility (collision rate) over DL-only", better: hybrid, worse: dl,
+  - {claim: "Dense preset: Hybrid improves DAC over DL-only (focal agent, every mode)", better: hybrid, worse: dl, metric: DAC}
+  - {claim: "Dense preset: Hybrid improves scene compatibility (collision rate) over DL-only", better: hybrid, worse: dl,
      metric: collision_rate}
-  - {claim: "Hybrid: the learned RL stage beats a non-learned tracker on the same DL key positions", better: hybrid,
+  - {claim: "Dense preset: Hybrid improves scene compatibility (overlap rate) over DL-only", better: hybrid, worse: dl,
+     metric: overlap_rate}
+  - {claim: "Dense preset: Hybrid: the learned RL stage beats a non-learned tracker on the same DL key positions", better: hybrid,
      worse: dl_tracker, metric: minADE}
-  - {claim: "DL (our check): the DL stage beats constant velocity", better: dl, worse: cv, metric: minFDE}
-  - {claim: "Hybrid, residual variant (ours): improves DAC over DL-only", better: hybrid_residual, worse: dl,
+  - {claim: "Dense preset: DL (our check): the DL stage beats constant velocity", better: dl, worse: cv, metric: minFDE}
+  - {claim: "Dense preset: Hybrid (our check): the RL stage lowers the collision rate against the spline through the same DL
+       key positions", better: hybrid, worse: dl_spline, metric: collision_rate}
+  - {claim: "Dense preset: Hybrid, residual variant (ours): improves DAC over DL-only", better: hybrid_residual, worse: dl,
      metric: DAC}
-  - {claim: "Hybrid, residual variant (ours): improves scene compatibility (collision rate) over DL-only",
+  - {claim: "Dense preset: Hybrid, residual variant (ours): improves scene compatibility (collision rate) over DL-only",
      better: hybrid_residual, worse: dl, metric: collision_rate}
-  - {claim: "Hybrid, residual variant (ours): the learned correction beats the tracker it corrects on the same DL
+  - {claim: "Dense preset: Hybrid, residual variant (ours): the learned correction beats the tracker it corrects on the same DL
        key positions", better: hybrid_residual, worse: dl_tracker, metric: minADE}
-  - {claim: "Hybrid, residual variant (our check): beats the spline through the same DL key positions",
+  - {claim: "Dense preset: Hybrid, residual variant (our check): beats the spline through the same DL key positions",
      better: hybrid_residual, worse: dl_spline, metric: minFDE}
-  - {claim: "Hybrid, residual variant (our check): the residual action improves on the paper's hybrid",
+  - {claim: "Dense preset: Hybrid, residual variant (our check): the RL stage lowers the collision rate against the spline
+       through the same DL key positions", better: hybrid_residual, worse: dl_spline, metric: collision_rate}
+  - {claim: "Dense preset: Hybrid, residual variant (our check): the residual action improves on the paper's hybrid",
      better: hybrid_residual, worse: hybrid, metric: minADE}
