@@ -149,6 +149,8 @@ def test_dl_row_predicts_with_the_trained_stage_by_config_hash_or_by_run_id(work
         f"predict.run_id={dl_run.info.run_id}",
     )
     assert result.returncode == 0, result.stderr[-4000:]
-    np.testing.assert_array_equal(_h5(by_run), _h5(by_hash))  # the same checkpoint on the same sequences
+    # the same checkpoint on the same sequences, predicted in this process and in the CLI's: once (a serial run of the
+    # whole suite) they differed in the last float32 bits, 6e-5 m at 1 km coordinates and 2e-8 in a probability
+    np.testing.assert_allclose(_h5(by_run), _h5(by_hash), rtol=0, atol=1e-3)
     probabilities = _h5(by_hash)[:, 3].reshape(-1, 6, 30)[:, :, 0]
     assert np.allclose(probabilities.sum(axis=1), 1.0) and probabilities.std() > 0  # the model's, not uniform
