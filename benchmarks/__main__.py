@@ -206,11 +206,18 @@ def study_markdown(study: dict) -> list[str]:
         return [*lines, f"Not reported: {study['reason']} (see `benchmarks/bench_study.py`)."]
     commits = ", ".join(f"`{commit[:7]}`" for commit in study["git_commits"])
     lines += [
-        f"From `results/` (commit {commits}, profile {', '.join(study['profile'])}): "
-        f"{study['first_run_to_last_seconds'] / 60:.0f} minutes from the first run to the last. Minutes per row, "
-        "median over its seeds, each under the load of the sweep's three jobs on the machine's cores; training "
-        "is logged only by the job that trained the stage, so a row whose stage came from the stage cache or "
-        "from another job shows — (`benchmarks/bench_study.py`).",
+        f"From `results/` (commit {commits}, profile {', '.join(study['profile'])}): the table stages' spans (first "
+        f"run to last) add up to {study['tables_seconds'] / 60:.0f} minutes. Minutes per row, median over its "
+        "seeds, each under the load of the sweep's three jobs on the machine's cores; training is logged only by "
+        "the job that trained the stage, so a row whose stage came from the stage cache or from another job "
+        "shows — (`benchmarks/bench_study.py`).",
+        "",
+        "| table | commit | minutes |",
+        "|---|---|---|",
+        *(
+            f"| {table} | {', '.join(f'`{c[:7]}`' for c in study['table_commits'][table])} | {seconds / 60:.1f} |"
+            for table, seconds in study["table_seconds"].items()
+        ),
         "",
         "| table | row | seeds | wall | training (of it checkpoint evaluations) | evaluation |",
         "|---|---|---|---|---|---|",

@@ -6,7 +6,8 @@ includes the checkpoint evaluations `checkpoint_eval_seconds` along training) wh
 and otherwise only its scoring: rows that read a stage another job trained (the main table's DL rows read
 Table 2's model, the hybrid reads Table 3's policy) log no training. Evaluation is the rest of the run:
 rollouts or DL inference over val and test, the per-scene tables, the recordings and figures. Figures are
-medians over the seeds. Prints JSON: `python -m benchmarks.bench_study [--results DIR]`.
+medians over the seeds; each table's span (its first run's start to its last run's end) is its stage's time.
+Prints JSON: `python -m benchmarks.bench_study [--results DIR]`.
 """
 
 from __future__ import annotations
@@ -40,12 +41,19 @@ def run(quick: bool = False, results: Path = RESULTS_DIR) -> dict:
     for (table, row), group in runs.groupby(["table", "row"], sort=True):
         figures = {column: float(group[column].median()) for column in columns}
         tables.setdefault(table, {})[row] = {**figures, "seeds": len(group)}
-    span = (runs["end_time"].max() - runs["start_time"].min()) / 1000
+    spans = runs.groupby("table").agg(start=("start_time", "min"), end=("end_time", "max"))
+    table_seconds = {table: float((span.end - span.start) / 1000) for table, span in spans.iterrows()}
+    commits = {table: sorted(group["git_commit"].unique()) for table, group in runs.groupby("table")}
     return {
         "found": True,
         "git_commits": sorted(runs["git_commit"].unique()),
         "profile": sorted(runs["profile"].unique()),
-        "first_run_to_last_seconds": float(span),
+        "first_run_to_last_seconds": float((runs["end_time"].max() - runs["start_time"].min()) / 1000),
+        # dvc runs the table stages one after another, so their spans add up to the study's time even where the
+        # tables of results/ come from separate `dvc repro` runs (a stage rerun alone keeps the others' runs)
+        "table_seconds": table_seconds,
+        "table_commits": commits,
+        "tables_seconds": float(sum(table_seconds.values())),
         "tables": tables,
     }
 

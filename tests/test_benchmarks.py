@@ -52,6 +52,8 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
     assert rows and all(0 <= f["training_seconds"] <= f["wall_seconds"] for f in rows)
     assert all(0 < f["evaluation_seconds"] <= f["wall_seconds"] for f in rows)  # medians of per-run parts
     assert any(f["training_seconds"] > 0 for f in rows) and study["first_run_to_last_seconds"] > 0
+    assert study["table_seconds"].keys() == study["tables"].keys()
+    assert study["tables_seconds"] == pytest.approx(sum(study["table_seconds"].values()))
     assert "## Scaling" in report and f"![scaling]({SCALING_FIGURE})" in report
     assert "## `python -m hybrid.train` by stage" in report and "## Argoverse 2 at scale" in report
     av2 = results["av2"]

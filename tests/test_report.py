@@ -170,7 +170,8 @@ def test_claims_json_has_every_claim_with_its_interval(study):
     # the specs have the tracker and dl_tracker rows: their claims are listed (Table 3's, the paper's hybrid's and
     # the residual hybrid's)
     assert sum("tracker" in claim for claim in by_claim) == 3
-    assert len(entries) == 12 + 12  # Table 3's claims and the main table's
+    specs = {spec["name"]: spec for spec in report.load_specs()}  # every claim of both specs has its rows here
+    assert len(entries) == sum(len(specs[name]["claims"]) for name in ("rl_table", "main_table"))
     residual = by_claim["Hybrid, residual variant (our check): the residual action improves on the paper's hybrid"]
     assert residual["verdict"] == "replicated" and residual["n_seeds"] == 2  # fabricated means 0.8 vs 0.99
     kin = by_claim["RL: the kinematic model improves accuracy (Transformer PPO)"]
