@@ -1,6 +1,8 @@
 # The whole study: data → Table 2 → Table 3 → reward grid → Table 1 → Table 1 on the dense preset → reports/.
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
-# the whole conf/ tree (a profile or a default it composes changes what every stage computes). A rerun
+# the conf/ groups every job composes (a profile or a default it composes changes what every stage computes), plus
+# the row and ablation yamls of its own sweep: a new table's yamls leave the other tables' stages as they are
+# (tests/test_pipeline.py checks that every yaml a stage's jobs compose is among its deps). A rerun
 # stage is cheap where nothing it uses changed: stage outputs are cached under .cache/stages by config hash and
 # by the source of the modules they import (hybrid/core/hashing.py), so each stage depends on the whole package here
 # and the finer decision is the stage cache's.
@@ -29,7 +31,26 @@ stages:
     deps:
       - metrics/data.json
       - hybrid
-      - conf
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/dl_table.yaml
+      - conf/row/none.yaml
+      - conf/row/type_attr.yaml
+      - conf/row/dir_attr_type_stack.yaml
+      - conf/row/type_attr_dir_stack.yaml
     params:
       - profile
       - seeds
@@ -48,7 +69,30 @@ stages:
     deps:
       - metrics/data.json
       - hybrid
-      - conf
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/rl_table.yaml
+      - conf/ablation/rl_table_paper_rows.yaml
+      - conf/row/vanilla.yaml
+      - conf/row/vanilla_kin.yaml
+      - conf/row/transformer.yaml
+      - conf/row/transformer_kin.yaml
+      - conf/row/transformer_kin_agents.yaml
+      - conf/row/vanilla_kin_residual.yaml
+      - conf/row/transformer_kin_residual.yaml
     params:
       - profile
       - seeds
@@ -66,7 +110,22 @@ stages:
     deps:
       - metrics/data.json
       - hybrid
-      - conf
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/reward_weights.yaml
     params:
       - profile
       - jobs
@@ -82,7 +141,24 @@ stages:
     deps:
       - metrics/data.json
       - hybrid
-      - conf
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/main_table.yaml
+      - conf/row/main.yaml
+      - conf/row/hybrid_residual.yaml
     params:
       - profile
       - seeds
@@ -100,7 +176,24 @@ stages:
       && python -m hybrid.report --metrics main_table_dense --metrics-out metrics/main_table_dense.json --profile ${profile}
     deps:
       - hybrid
-      - conf
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/main_table_dense.yaml
+      - conf/row/main.yaml
+      - conf/row/hybrid_residual.yaml
     params:
       - profile
       - seeds

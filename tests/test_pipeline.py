@@ -11,6 +11,7 @@ from hydra import compose, initialize_config_dir
 
 from hybrid.config import register_configs
 from hybrid.report import load_specs
+from tests.test_ablation_specs import sweep_jobs
 
 REPO = Path(__file__).resolve().parents[1]
 register_configs()
@@ -46,3 +47,42 @@ def test_no_stage_depends_on_or_writes_a_cache_folder() -> None:
             for ablation in re.findall(r"ablation=(\w+)", stage["cmd"]):
                 if compose("config", overrides=[f"ablation={ablation}"]).data == prepared:
                     assert "metrics/data.json" in paths(stage["deps"]), f"stage {name} does not depend on its data"
+
+
+# the groups a table stage may depend on as whole folders: every job composes one yaml of each. Rows and
+# ablations are listed file by file, so that a new table's yamls leave the other tables' stages up to date
+PER_SWEEP_GROUPS = ("conf/row", "conf/ablation")
+
+
+def composed_yamls(ablation: str) -> set[str]:
+    """Every conf/ yaml a job of `ablation`'s sweep composes: conf/config.yaml, the chosen option of each group
+    (`hydra.runtime.choices`) that is a file of conf/ (hydra/launcher=joblib is a plugin's), and the ablations the
+    ablation's own defaults list pulls in (rl_table_paper_rows extends rl_table)."""
+    conf = REPO / "conf"
+    found, jobs = {"conf/config.yaml"}, sweep_jobs(ablation)
+    with initialize_config_dir(version_base="1.3", config_dir=str(conf)):
+        for job in jobs:
+            choices = compose("config", overrides=job, return_hydra_config=True).hydra.runtime.choices
+            for group, option in choices.items():
+                if option is not None and (conf / group / f"{option}.yaml").is_file():
+                    found.add(f"conf/{group}/{option}.yaml")
+    pending = [ablation]
+    while pending:
+        path = conf / "ablation" / f"{pending.pop()}.yaml"
+        found.add(f"conf/ablation/{path.name}")
+        defaults = yaml.safe_load(path.read_text()).get("defaults", [])
+        pending += [e for e in defaults if isinstance(e, str) and (conf / "ablation" / f"{e}.yaml").is_file()]
+    return found
+
+
+def test_every_yaml_a_stage_composes_is_among_its_deps_and_rows_are_listed_one_by_one() -> None:
+    for name, stage in STAGES.items():
+        ablations = re.findall(r"ablation=(\w+)", stage["cmd"])
+        if not ablations:
+            continue
+        deps = paths(stage["deps"])
+        assert "conf" not in deps and not set(PER_SWEEP_GROUPS) & set(deps), f"stage {name} depends on all rows"
+        for ablation in ablations:
+            for path in sorted(composed_yamls(ablation)):
+                covered = [dep for dep in deps if path == dep or path.startswith(f"{dep}/")]
+                assert covered, f"stage {name} composes {path} (ablation={ablation}) but does not depend on it"
