@@ -1,4 +1,4 @@
-# The whole study: data → Table 2 → Table 3 → reward grid → Table 1 → Table 1 on the dense preset → reports/.
+# The whole study: data → Table 2 → Table 3 → reward grid → goal width → Table 1 → Table 1 on the dense preset → reports/.
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
 # the conf/ groups every job composes (a profile or a default it composes changes what every stage computes), plus
 # the row and ablation yamls of its own sweep: a new table's yamls leave the other tables' stages as they are
@@ -133,6 +133,44 @@ stages:
     metrics:
       - metrics/reward_weights.json:
           cache: false
+  goal_width:
+    # the goal heat map's width σ under Table 3's protocol (ablation=goal_width; not a table of the paper)
+    cmd: >-
+      python -m hybrid.train -m ablation=goal_width profile=${profile} seed=${seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
+      && python -m hybrid.report --metrics goal_width --metrics-out metrics/goal_width.json --profile ${profile}
+    deps:
+      - metrics/data.json
+      - hybrid
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/goal_width.yaml
+      - conf/row/transformer_kin.yaml
+      - conf/row/transformer_kin_sigma1.yaml
+      - conf/row/transformer_kin_sigma05.yaml
+      - conf/row/vanilla_kin.yaml
+      - conf/row/vanilla_kin_sigma1.yaml
+    params:
+      - profile
+      - seeds
+      - jobs
+      - threads
+    metrics:
+      - metrics/goal_width.json:
+          cache: false
   main_table:
     cmd: >-
       python -m hybrid.train -m ablation=main_table profile=${profile} seed=${seeds}
@@ -212,6 +250,7 @@ stages:
       - metrics/dl_table.json
       - metrics/rl_table.json
       - metrics/reward_weights.json
+      - metrics/goal_width.json
       - metrics/main_table.json
       - metrics/main_table_dense.json
     outs:
@@ -224,6 +263,8 @@ stages:
       - reports/table3_rl.md:
           cache: false
       - reports/reward_weights.md:
+          cache: false
+      - reports/goal_width.md:
           cache: false
       - reports/claims.md:
           cache: false
