@@ -6,6 +6,7 @@ title: "Table 1 (analogue) on the dense-interaction preset: all predictors on th
 experiment: main_table_dense
 report: table1_main_dense
 command: python -m hybrid.train -m ablation=main_table_dense
+data_variant: "its dense-interaction preset, `data=synthetic_dense`"
 paper_source: {data: av1, split: test, label: AV1 test}
 columns: [minADE, minFDE, MR, DAC, DAC_all, brier_minFDE, collision_rate, overlap_rate, feasible_rate]
 rows:

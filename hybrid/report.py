@@ -14,7 +14,6 @@ Claims are decided by a paired hierarchical bootstrap over seeds and val scenes 
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 import os
@@ -32,112 +31,35 @@ from mlflow.tracking import MlflowClient
 from hybrid.core.errors import UserError, exit_on_user_error
 from hybrid.core.files import atomic_write
 from hybrid.eval.evaluate import MEAN_NAMES, WEIGHT_PREFIX, agent_columns, scene_columns
+from hybrid.tracking.results import (
+    CHECKPOINT_KEY,
+    HASH_COLUMNS,
+    HISTORY_KEYS,
+    PANEL_ARTIFACT,
+    PANEL_FILE,
+    PANEL_ROW,
+    PANEL_TABLE,
+    PER_SCENE_DIR,
+    RESULTS_DIR,
+    REWARD_CURVE_KEY,
+    RUN_COLUMNS,
+    Results,
+    committed_columns,
+    merge,
+    read_results,
+    write_results,
+)
 from hybrid.tracking.runs import RECORDING_ARTIFACT, open_client, sqlite_path, tracking_uri
 
 ABLATIONS_DIR = Path(__file__).resolve().parents[1] / "ablations"
-RESULTS_DIR = Path("results")
 HIGHER_IS_BETTER = ("DAC", "DAC_all", "feasible_rate", "goal_reach_rate")
-REWARD_CURVE_KEY = "rl/episode_reward"
-CHECKPOINT_KEY = "checkpoint_val_minADE"  # step = agent-steps trained, value = val minADE on a fixed subset
 CHECKPOINT_SCENES_KEY = "checkpoint_val_scenes"  # optional: the size of that subset, for the claim's n_scenes
-HISTORY_KEYS = (REWARD_CURVE_KEY, CHECKPOINT_KEY)
-PER_SCENE_DIR = "per_scene"  # the artifact folder `hybrid.stages` logs the per-scene tables to
-PANEL_ARTIFACT = "figures/fig4_dl_vs_hybrid.png"
-PANEL_FILE = "fig4_dl_vs_hybrid.png"
 BOOTSTRAP_REPLICATES = 2000
 BOOTSTRAP_SEED = 0
 CONFIDENCE = 0.95
 # the minimum detectable effect: the true effect a two-sided 5% test detects with 80% power, given the
 # bootstrap standard error of the design: (z_0.975 + z_0.80) × SE
 MDE_FACTOR = 1.959964 + 0.841621
-RESULT_FILES = ("runs", "metrics", "histories", "per_scene")
-RUN_COLUMNS = (
-    "table",
-    "row",
-    "seed",
-    "run_id",
-    "experiment_id",
-    "profile",
-    "data",
-    "git_commit",
-    "start_time",
-    "end_time",
-    "recording",
-)
-
-
-# ---- the study's results: one form for both sources ------------------------------------------
-@dataclass
-class Results:
-    """The runs a report uses and what it reads of them, as flat tables (the form of `results/`)."""
-
-    runs: pd.DataFrame  # RUN_COLUMNS, one row per (table, row, seed)
-    metrics: pd.DataFrame  # run_id, key, value: the final metrics
-    histories: pd.DataFrame  # run_id, key, step, value: HISTORY_KEYS by step
-    per_scene: pd.DataFrame  # run_id, split, then the per-scene table's columns (`hybrid.eval.evaluate`)
-    panel: bytes | None = None  # the Figure-4 panel of the newest hybrid run of the main table
-
-    @staticmethod
-    def empty() -> Results:
-        return Results(
-            pd.DataFrame(columns=list(RUN_COLUMNS)),
-            pd.DataFrame(columns=["run_id", "key", "value"]),
-            pd.DataFrame(columns=["run_id", "key", "step", "value"]),
-            pd.DataFrame(columns=["run_id", "split", "scene_id", "agent_id"]),
-        )
-
-    def to_bytes(self) -> dict[str, bytes]:
-        """Each table as parquet, sorted, so the same results always give the same bytes."""
-        orders = {
-            "runs": ["table", "profile", "row", "seed"],
-            "metrics": ["run_id", "key"],
-            "histories": ["run_id", "key", "step"],
-            "per_scene": ["run_id", "split"],
-        }
-        out = {}
-        for name, keys in orders.items():
-            frame = getattr(self, name).sort_values(keys, kind="stable").reset_index(drop=True)
-            out[f"{name}.parquet"] = frame.to_parquet(index=False, compression="zstd")
-        if self.panel is not None:
-            out[PANEL_FILE] = self.panel
-        return out
-
-    @staticmethod
-    def from_bytes(files: dict[str, bytes]) -> Results:
-        frames = {name: pd.read_parquet(io.BytesIO(files[f"{name}.parquet"])) for name in RESULT_FILES}
-        return Results(**frames, panel=files.get(PANEL_FILE))
-
-    def select(self, run_ids: set[str]) -> Results:
-        keep = {name: getattr(self, name) for name in RESULT_FILES}
-        keep = {name: frame[frame["run_id"].isin(run_ids)] for name, frame in keep.items()}
-        return Results(**keep, panel=self.panel)
-
-
-def merge(parts: list[Results]) -> Results:
-    frames = {}
-    for name in RESULT_FILES:
-        pieces = [getattr(p, name) for p in parts if len(getattr(p, name))]
-        frames[name] = pd.concat(pieces, ignore_index=True) if pieces else getattr(Results.empty(), name)
-    panel = next((p.panel for p in parts if p.panel is not None), None)
-    return Results(**frames, panel=panel)
-
-
-def read_results(directory: Path) -> Results | None:
-    if not all((directory / f"{name}.parquet").exists() for name in RESULT_FILES):
-        return None
-    files = {f"{name}.parquet": (directory / f"{name}.parquet").read_bytes() for name in RESULT_FILES}
-    if (directory / PANEL_FILE).exists():
-        files[PANEL_FILE] = (directory / PANEL_FILE).read_bytes()
-    return Results.from_bytes(files)
-
-
-def write_results(directory: Path, results: Results) -> list[Path]:
-    directory.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, data in results.to_bytes().items():
-        atomic_write(directory / name, data)
-        written.append(directory / name)
-    return written
 
 
 def load_specs(directory: Path = ABLATIONS_DIR) -> list[dict]:
@@ -170,30 +92,31 @@ def collect(client: MlflowClient, spec: dict, profile: str | None = None) -> Res
     rows, metrics, histories, scenes = [], [], [], []
     panel = None
     for (row, seed), run in sorted(newest.items()):
-        run_id, tags = run.info.run_id, run.data.tags
-        recording = any(a.path == RECORDING_ARTIFACT for a in client.list_artifacts(run_id, "rerun"))
-        rows.append(
-            {
-                "table": spec["name"],
-                "row": row,
-                "seed": seed,
-                "run_id": run_id,
-                "experiment_id": experiment.experiment_id,
-                "profile": chosen_profile,
-                "data": tags.get("data", "?"),
-                "git_commit": tags.get("git_commit", "?"),
-                "start_time": int(run.info.start_time),
-                "end_time": int(run.info.end_time or run.info.start_time),
-                "recording": recording,
-            }
-        )
+        store_id, tags = run.info.run_id, run.data.tags
+        entry = {
+            "table": spec["name"],
+            "row": row,
+            "seed": seed,
+            "run_id": store_id,
+            "experiment_id": experiment.experiment_id,
+            "profile": chosen_profile,
+            "data": tags.get("data", "?"),
+            "git_commit": tags.get("git_commit", "?"),
+            "start_time": int(run.info.start_time),
+            "end_time": int(run.info.end_time or run.info.start_time),
+            "recording": any(a.path == RECORDING_ARTIFACT for a in client.list_artifacts(store_id, "rerun")),
+            **{column: tags.get(column, "") for column in HASH_COLUMNS},
+        }
+        entry.update(committed_columns(tags))  # a copy of a committed run is reported as that run
+        rows.append(entry)
+        run_id = entry["run_id"]
         metrics += [{"run_id": run_id, "key": k, "value": float(v)} for k, v in sorted(run.data.metrics.items())]
         for key in HISTORY_KEYS:
-            for m in client.get_metric_history(run_id, key):
+            for m in client.get_metric_history(store_id, key):
                 histories.append({"run_id": run_id, "key": key, "step": int(m.step), "value": float(m.value)})
-        scenes += per_scene_tables(client, run_id)
-        if row == "hybrid" and panel is None:
-            panel = download_panel(client, run_id)
+        scenes += [table.assign(run_id=run_id) for table in per_scene_tables(client, store_id)]
+        if spec["name"] == PANEL_TABLE and row == PANEL_ROW and panel is None:
+            panel = download_panel(client, store_id)
     per_scene = pd.concat(scenes, ignore_index=True) if scenes else Results.empty().per_scene
     results = Results(
         pd.DataFrame(rows, columns=list(RUN_COLUMNS)),
@@ -236,7 +159,7 @@ def from_results(results: Results | None, spec: dict, profile: str | None) -> Re
         runs = runs[runs["profile"] == runs.sort_values("start_time")["profile"].iloc[-1]]
     selected = results.select(set(runs["run_id"]))
     selected.runs = runs
-    if spec["name"] != "main_table":
+    if spec["name"] != PANEL_TABLE:
         selected.panel = None
     return selected
 
@@ -360,6 +283,8 @@ def markdown_table(table: TableData) -> str:
     lines = [f"# {spec['title']}", "", f"Command: `{spec['command']}`", ""]
     source = table.paper_source()
     data = ", ".join(f"`{d}`" for d in table.data_sources)
+    if table.spec.get("data_variant"):  # a preset of the same generator: the runs' data tag names the generator
+        data += f" ({table.spec['data_variant']})"
     if source and not table.delta_allowed(source.get("split", "")):
         lines += [
             f"Our runs are on data {data}; the paper's values are on {source.get('label', source.get('data'))}, "

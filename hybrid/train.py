@@ -16,6 +16,8 @@ from hybrid.core.errors import exit_on_user_error
 from hybrid.runtime import configure_threads
 from hybrid.stages import Results, check_rows, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
+from hybrid.tracking.committed import ReusingTracker
+from hybrid.tracking.results import RESULTS_DIR
 from hybrid.tracking.runs import (
     HEADLINE_METRICS,
     Tracker,
@@ -73,6 +75,16 @@ def parent_tags(config: Config) -> dict[str, str]:
     return tags
 
 
+def make_tracker(config: Config, uri: str) -> Tracker:
+    """The job's tracker. A table's job (`tracking.ablation`) that skips finished rows also takes them from the
+    committed results (`results/`, hybrid/tracking/committed.py), so a fresh clone computes only what changed."""
+    args = (uri, config.tracking.experiment, os.environ.get(PARENT_RUN_ENV))
+    kwargs = {"parent_name": run_name(f"{config.stage.name}-stage", config.seed), "parent_tags": parent_tags(config)}
+    if config.tracking.skip_finished and config.tracking.ablation is not None:
+        return ReusingTracker(*args, table=config.tracking.ablation, results_dir=RESULTS_DIR, **kwargs)
+    return Tracker(*args, **kwargs)
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 @exit_on_user_error("hybrid.train")
 def main(cfg: DictConfig) -> None:
@@ -84,13 +96,7 @@ def main(cfg: DictConfig) -> None:
         train_dl_as_ddp_worker(config)
         return
     uri = tracking_uri(config.tracking.uri)
-    tracker = Tracker(
-        uri,
-        config.tracking.experiment,
-        os.environ.get(PARENT_RUN_ENV),
-        run_name(f"{config.stage.name}-stage", config.seed),
-        parent_tags(config),
-    )
+    tracker = make_tracker(config, uri)
     try:
         results = run_stage(config, OmegaConf.to_yaml(cfg), tracker)
     except BaseException as error:

@@ -14,6 +14,9 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from hybrid import report
+from hybrid.tracking import results as compact
+from hybrid.tracking.committed import ReusingTracker
+from hybrid.tracking.results import HASH_COLUMNS
 from hybrid.tracking.runs import Tracker
 
 NUM_SCENES = 40
@@ -69,8 +72,8 @@ def rl_extras(row: str, mean: float):
         run.log_metrics({"val_untrained_minADE": table_means(untrained)["minADE"]})
         for step in range(1, 6):  # the kinematic rows learn twice as fast
             rate = 2.0 if row.endswith("_kin") else 1.0
-            run.log_metrics({report.CHECKPOINT_KEY: mean + 2.0 / (1 + rate * step) + 0.01 * seed}, step=step * 1000)
-            run.log_metrics({report.REWARD_CURVE_KEY: rate * step}, step=step * 1000)
+            run.log_metrics({compact.CHECKPOINT_KEY: mean + 2.0 / (1 + rate * step) + 0.01 * seed}, step=step * 1000)
+            run.log_metrics({compact.REWARD_CURVE_KEY: rate * step}, step=step * 1000)
 
     return extra
 
@@ -98,6 +101,11 @@ MAIN_MEANS = {
 }
 
 
+def row_key(table: str, row: str, seed: int) -> str:
+    """A made-up row key (the config hash `hybrid.stages` tags a run with)."""
+    return f"{table}.{row}.{seed}"
+
+
 def fabricate_store(uri: str, tmp: Path, seeds=(0, 1)) -> None:
     """A tiny, made-up study: Table 3 and Table 1, two seeds, per-scene tables, checkpoint curves."""
     for name, means in (("rl_table", RL_MEANS), ("main_table", MAIN_MEANS)):
@@ -106,9 +114,10 @@ def fabricate_store(uri: str, tmp: Path, seeds=(0, 1)) -> None:
         for seed in seeds:
             for row, mean in means.items():
                 rl = name == "rl_table" and row not in ("spline", "tracker")
-                run_id = log_row(tracker, tmp, row, seed, mean, tags, rl_extras(row, mean) if rl else None)
+                keyed = {**tags, "config_hash": row_key(name, row, seed)}
+                run_id = log_row(tracker, tmp, row, seed, mean, keyed, rl_extras(row, mean) if rl else None)
                 if row == "hybrid" and seed == 0:
-                    tracker.client.log_text(run_id, "not a real png", report.PANEL_ARTIFACT)
+                    tracker.client.log_text(run_id, "not a real png", compact.PANEL_ARTIFACT)
                 if row == "vanilla":
                     tracker.client.log_text(run_id, "not a real recording", "rerun/rollouts.rrd")
         tracker.close()
@@ -132,7 +141,7 @@ def generate(root: Path, out: str, results: str, uri: str | None = None) -> list
 
 def test_report_from_the_store_then_from_results_alone_gives_the_same_bytes(study, tmp_path):
     files = sorted(p.name for p in (study / "results").iterdir())
-    assert files == sorted([*(f"{n}.parquet" for n in report.RESULT_FILES), report.PANEL_FILE])
+    assert files == sorted([*(f"{n}.parquet" for n in compact.RESULT_FILES), compact.PANEL_FILE])
     # a fresh clone: results/ and no store
     clone = tmp_path / "clone"
     clone.mkdir()
@@ -143,8 +152,50 @@ def test_report_from_the_store_then_from_results_alone_gives_the_same_bytes(stud
     assert first.keys() == second.keys()
     for name, data in first.items():
         assert data == second[name], name
-    assert (clone / "reports" / "figures" / report.PANEL_FILE).read_bytes() == b"not a real png"
+    assert (clone / "reports" / "figures" / compact.PANEL_FILE).read_bytes() == b"not a real png"
     assert not list((clone / "reports").rglob("*.tmp*"))
+
+
+def test_committed_runs_copied_into_an_empty_store_report_the_same_bytes(study, tmp_path):
+    """A fresh clone's sweep finds each row's key among the committed runs and copies the run, with its curves,
+    per-scene tables and panel, so a report from the new store rebuilds results/ byte for byte."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    committed = compact.read_results(study / "results")
+    for table in ("rl_table", "main_table"):
+        tracker = ReusingTracker(
+            uri, table, None, f"{table}-sweep", {"ablation": table}, table=table, results_dir=study / "results"
+        )
+        for row, seed in committed.runs[committed.runs["table"] == table][["row", "seed"]].itertuples(index=False):
+            metrics = tracker.finished_row(row, "config_hash", row_key(table, row, int(seed)))
+            assert metrics is not None and "val_minADE" in metrics, (table, row, seed)
+        assert tracker.finished_row("hybrid", "config_hash", "another key") is None  # a changed row is computed
+        tracker.close()
+    client = MlflowClient(uri)
+    copies = client.search_runs([client.get_experiment_by_name("rl_table").experiment_id], "tags.row = 'vanilla'")
+    assert {run.data.tags["committed.run_id"] for run in copies} <= set(committed.runs["run_id"])
+    rebuilt = tmp_path / "clone"
+    rebuilt.mkdir()
+    report.generate(rebuilt / "reports", uri, "cmd", None, rebuilt / "results", only=["rl_table", "main_table"])
+    for name in [*(f"{n}.parquet" for n in compact.RESULT_FILES), compact.PANEL_FILE]:
+        assert (rebuilt / "results" / name).read_bytes() == (study / "results" / name).read_bytes(), name
+    # the copy of a copy is the committed run again: the store now holds every row, so nothing is copied twice
+    again = ReusingTracker(uri, "rl_table", None, "again", {}, table="rl_table", results_dir=study / "results")
+    assert again.finished_row("vanilla", "config_hash", row_key("rl_table", "vanilla", 0)) is not None
+    assert len(client.search_runs([again.experiment_id], "tags.row = 'vanilla'")) == len(copies)
+    # a sweep that looks only among its own jobs' runs (skip_finished=false) computes its reference rows itself
+    assert again.finished_row("spline", "config_hash", row_key("rl_table", "spline", 0), this_parent_only=True) is None
+
+
+def test_results_written_before_runs_carried_their_key_are_never_reused(study, tmp_path):
+    old = tmp_path / "results"
+    shutil.copytree(study / "results", old)
+    runs = pd.read_parquet(old / "runs.parquet").drop(columns=list(HASH_COLUMNS))
+    runs.to_parquet(old / "runs.parquet", index=False)
+    assert (compact.read_results(old).runs["config_hash"] == "").all()
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    tracker = ReusingTracker(uri, "rl_table", None, "sweep", {}, table="rl_table", results_dir=old)
+    assert tracker.finished_row("vanilla", "config_hash", row_key("rl_table", "vanilla", 0)) is None
+    assert tracker.finished_row("vanilla", "config_hash", "") is None
 
 
 def test_tables_label_the_papers_dataset_and_compute_no_delta_across_datasets(study):
@@ -181,7 +232,7 @@ def test_claims_json_has_every_claim_with_its_interval(study):
     assert kin["effect"] == pytest.approx(expected, abs=0.03)
     assert by_claim["RL (our check): vanilla PPO beats its own untrained initialisation"]["verdict"] == "replicated"
     speed = by_claim["RL: the kinematic model speeds up training (vanilla PPO)"]
-    assert speed["metric"] == report.CHECKPOINT_KEY and speed["effect"] > 0 and speed["n_scenes"] is None
+    assert speed["metric"] == compact.CHECKPOINT_KEY and speed["effect"] > 0 and speed["n_scenes"] is None
     assert by_claim["DL (our check): the DL stage beats constant velocity"]["verdict"] == "replicated"
     claims = (study / "reports_store" / "claims.md").read_text()
     assert "| claim | verdict | metric | effect [95% CI] | MDE (80% power) |" in claims
@@ -203,7 +254,7 @@ def synthetic_table(arms: dict[str, list[pd.DataFrame]], spec_rows: list[str]) -
             runs.append({"table": "t", "row": row, "seed": str(seed), "run_id": run_id, "profile": "p"})
             ids = pd.DataFrame({"run_id": run_id, "split": "val"}, index=table.index)
             scenes.append(pd.concat([ids, table], axis=1))
-    results = report.Results.empty()
+    results = compact.Results.empty()
     results.runs = pd.DataFrame(runs)
     results.per_scene = pd.concat(scenes, ignore_index=True)
     spec = {"name": "t", "columns": ["minADE"], "rows": [{"key": r, "label": r} for r in spec_rows]}
@@ -278,7 +329,7 @@ def test_claims_are_listed_only_when_the_spec_has_their_rows():
 
 def test_training_speed_without_checkpoint_evaluations_is_inconclusive():
     table = synthetic_table({"a": [per_scene(np.ones(5), "minADE")], "b": [per_scene(np.ones(5), "minADE")]}, ["a"])
-    claim = {"claim": "c", "kind": "steps_to_target", "better": "a", "worse": "b", "metric": report.CHECKPOINT_KEY}
+    claim = {"claim": "c", "kind": "steps_to_target", "better": "a", "worse": "b", "metric": compact.CHECKPOINT_KEY}
     verdict = report.training_speed_claim(table, claim)
     assert verdict.verdict == "inconclusive" and verdict.reason == "no checkpoint evaluations logged"
 
@@ -323,7 +374,7 @@ def test_a_delta_only_on_the_papers_dataset_and_split_and_a_test_block_when_test
         "paper_source": {"data": "av1", "split": "test", "label": "AV1 test"},
         "rows": [{"key": "a", "label": "A", "paper": {"minADE": 0.8}}],
     }
-    results = report.Results.empty()
+    results = compact.Results.empty()
     metrics = [
         {"run_id": "r0", "key": "val_minADE", "value": 1.0},
         {"run_id": "r0", "key": "test_minADE", "value": 1.1},
