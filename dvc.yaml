@@ -1,4 +1,5 @@
-# The whole study: data → Table 2 → Table 3 → reward grid → goal width → Table 1 → Table 1 on the dense preset → reports/.
+# The whole study: data → Table 2 → Table 3 → reward grid → goal width → Table 1 → Table 1 on the dense preset →
+# the hybrid at σ = 0.5 m → the DL stage at four epochs → reports/.
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
 # the conf/ groups every job composes (a profile or a default it composes changes what every stage computes), plus
 # the row and ablation yamls of its own sweep: a new table's yamls leave the other tables' stages as they are
@@ -241,6 +242,74 @@ stages:
     metrics:
       - metrics/main_table_dense.json:
           cache: false
+  hybrid_goal_width:
+    # the hybrid on the σ = 0.5 m policy under Table 1's protocol (ablation=hybrid_goal_width; not a table of the paper)
+    cmd: >-
+      python -m hybrid.train -m ablation=hybrid_goal_width profile=${profile} seed=${seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
+      && python -m hybrid.report --metrics hybrid_goal_width --metrics-out metrics/hybrid_goal_width.json --profile ${profile}
+    deps:
+      - metrics/data.json
+      - hybrid
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/hybrid_goal_width.yaml
+      - conf/row/main_sigma05.yaml
+    params:
+      - profile
+      - seeds
+      - jobs
+      - threads
+    metrics:
+      - metrics/hybrid_goal_width.json:
+          cache: false
+  dl_epochs:
+    # the DL stage trained four epochs beside the reference rows (ablation=dl_epochs; not a table of the paper)
+    cmd: >-
+      python -m hybrid.train -m ablation=dl_epochs profile=${profile} seed=${seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
+      && python -m hybrid.report --metrics dl_epochs --metrics-out metrics/dl_epochs.json --profile ${profile}
+    deps:
+      - metrics/data.json
+      - hybrid
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/dl_epochs.yaml
+      - conf/row/dl_epochs4.yaml
+    params:
+      - profile
+      - seeds
+      - jobs
+      - threads
+    metrics:
+      - metrics/dl_epochs.json:
+          cache: false
   report:
     cmd: python -m hybrid.report --profile ${profile}
     params:
@@ -254,6 +323,8 @@ stages:
       - metrics/goal_width.json
       - metrics/main_table.json
       - metrics/main_table_dense.json
+      - metrics/hybrid_goal_width.json
+      - metrics/dl_epochs.json
     outs:
       - reports/table1_main.md:
           cache: false
@@ -266,6 +337,10 @@ stages:
       - reports/reward_weights.md:
           cache: false
       - reports/goal_width.md:
+          cache: false
+      - reports/hybrid_goal_width.md:
+          cache: false
+      - reports/dl_epochs.md:
           cache: false
       - reports/claims.md:
           cache: false
