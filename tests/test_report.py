@@ -186,6 +186,21 @@ def test_committed_runs_copied_into_an_empty_store_report_the_same_bytes(study, 
     assert again.finished_row("spline", "config_hash", row_key("rl_table", "spline", 0), this_parent_only=True) is None
 
 
+def test_a_copy_cut_short_ends_failed_and_is_not_a_finished_row(study, tmp_path, monkeypatch):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    tracker = ReusingTracker(uri, "rl_table", None, "sweep", {}, table="rl_table", results_dir=study / "results")
+
+    def cut_short(*args):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(tracker, "_log_committed", cut_short)
+    with pytest.raises(OSError, match="disk full"):
+        tracker.finished_row("vanilla", "config_hash", row_key("rl_table", "vanilla", 0))
+    runs = tracker.client.search_runs([tracker.experiment_id], "tags.row = 'vanilla'")
+    assert [run.info.status for run in runs] == ["FAILED"]
+    assert Tracker.finished_row(tracker, "vanilla", "config_hash", row_key("rl_table", "vanilla", 0)) is None
+
+
 def test_results_written_before_runs_carried_their_key_are_never_reused(study, tmp_path):
     old = tmp_path / "results"
     shutil.copytree(study / "results", old)

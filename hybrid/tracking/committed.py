@@ -72,7 +72,6 @@ class ReusingTracker(Tracker):
 
     def _copy(self, committed: Results, entry: pd.Series) -> dict[str, float]:
         """A finished child run holding what `results/` has of the committed run `entry`; its final metrics."""
-        run_id = entry.run_id
         tags = {
             MLFLOW_PARENT_RUN_ID: self.parent.run_id,
             "row": entry.row,
@@ -86,6 +85,18 @@ class ReusingTracker(Tracker):
         }
         copy = self.client.create_run(self.experiment_id, run_name=run_name(entry.row, int(entry.seed)), tags=tags)
         copy_id = copy.info.run_id
+        try:
+            metrics = self._log_committed(copy_id, committed, entry)
+        except BaseException:  # a copy cut short is not a finished row: mark it so, as `Tracker.row_run` does
+            self.client.set_terminated(copy_id, RunStatus.to_string(RunStatus.FAILED))
+            raise
+        self.client.set_terminated(copy_id, RunStatus.to_string(RunStatus.FINISHED))
+        return metrics
+
+    def _log_committed(self, copy_id: str, committed: Results, entry: pd.Series) -> dict[str, float]:
+        """Log to the run `copy_id` the final metrics, curves, per-scene tables and panel of `entry`; its final
+        metrics."""
+        run_id = entry.run_id
         finals = committed.metrics[committed.metrics["run_id"] == run_id]
         histories = committed.histories[committed.histories["run_id"] == run_id]
         now = int(time.time() * 1000)
@@ -107,7 +118,6 @@ class ReusingTracker(Tracker):
                 path = Path(tmp) / Path(PANEL_ARTIFACT).name
                 path.write_bytes(committed.panel)
                 self.client.log_artifact(copy_id, str(path), str(Path(PANEL_ARTIFACT).parent))
-        self.client.set_terminated(copy_id, RunStatus.to_string(RunStatus.FINISHED))
         return {k: float(v) for k, v in zip(finals.key, finals.value, strict=True)}
 
     def _holds_panel(self, committed: Results, entry: pd.Series) -> bool:

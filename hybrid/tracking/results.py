@@ -55,7 +55,7 @@ class Results:
     metrics: pd.DataFrame  # run_id, key, value: the final metrics
     histories: pd.DataFrame  # run_id, key, step, value: HISTORY_KEYS by step
     per_scene: pd.DataFrame  # run_id, split, then the per-scene table's columns (`hybrid.eval.evaluate`)
-    panel: bytes | None = None  # the Figure-4 panel of the newest hybrid run of the main table
+    panel: bytes | None = None  # the Figure-4 panel of PANEL_TABLE's PANEL_ROW run of the lowest seed
 
     @staticmethod
     def empty() -> Results:
