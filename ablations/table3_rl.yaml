@@ -9,7 +9,7 @@ command: python -m hybrid.train -m ablation=rl_table
 # the dataset and split of the paper's numbers: a Δ is computed only for runs on the same data
 paper_source: {data: av1, split: val, label: AV1 val}
 # untrained_minADE: the same rollouts with the policy's initial weights (training must beat it), on the first
-# rl.untrained_eval_scenes val scenes (250 at profile=default): compare it with minADE through the paired claims
+# rl.untrained_eval_scenes val scenes (1000 in this table at profile=default, conf/ablation/rl_table.yaml): compare it with minADE through the paired claims
 # of claims.md, which score both on those scenes, not with the minADE column (all val scenes)
 columns: [minADE, minFDE, untrained_minADE, MR, DAC, DAC_all, collision_rate, overlap_rate, feasible_rate, goal_reach_rate]
 rows:

@@ -60,3 +60,23 @@ def test_every_claim_compares_two_rows_of_its_spec(spec):
 
 def test_predict_rows_are_registered_rows():
     assert set(PREDICTOR_ROWS.names()) <= set(ROWS.names())
+
+
+# the fewest val scenes a claim of the committed study may rest on (the claims issue: 250 cannot resolve 2-3%)
+CLAIM_SCENES = 1000
+
+
+@pytest.mark.parametrize("spec", [s for s in SPECS if s.get("claims")], ids=lambda s: s["name"])
+def test_every_claim_of_the_default_study_rests_on_1000_val_scenes(spec):
+    """Each job of a table with claims scores its rows, and the subsets those claims read (the untrained
+    initialisation, the checkpoints along training), on at least 1000 val scenes at profile=default."""
+    claims = spec["claims"]
+    untrained = any(claim.get("worse_split") == "val_untrained" for claim in claims)
+    checkpoints = any(claim.get("kind") == "steps_to_target" for claim in claims)
+    for overrides in sweep_jobs(spec["experiment"]):
+        cfg = to_config(_compose(*overrides, "profile=default"))
+        assert cfg.data.num_val >= CLAIM_SCENES, overrides
+        if untrained:
+            assert cfg.rl.untrained_eval_scenes is None or cfg.rl.untrained_eval_scenes >= CLAIM_SCENES, overrides
+        if checkpoints:
+            assert cfg.rl.checkpoint_eval_scenes >= CLAIM_SCENES, overrides

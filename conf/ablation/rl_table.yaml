@@ -2,6 +2,13 @@
 # Table 3: {vanilla, Transformer} PPO × {point mass, kinematics} × seeds. Run: python -m hybrid.train -m ablation=rl_table
 defaults:
   - override /stage: rl
+rl:
+  # Table 3's claims score these on the val scenes every row is scored on (1000 at profile=default), not on the
+  # profile's subsets (250 untrained, 50 per checkpoint): the untrained check pairs the initial weights with the
+  # trained policy scene by scene, and the checkpoints behind "kinematics speeds up training" are its only data.
+  # Both are evaluation only: a policy trains bit for bit the same whatever the subset (README, "Outputs")
+  untrained_eval_scenes: 1000
+  checkpoint_eval_scenes: 1000
 tracking:
   experiment: rl_table
   ablation: rl_table
