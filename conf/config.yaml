@@ -15,8 +15,8 @@ defaults:
   - tracking: mlflow
   - predict: leaderboard
   - profile: default
-  - row: null
   - ablation: null
+  - row: null  # after the table: a row's own setting wins over its table's (conf/row/transformer_kin_agents.yaml)
   - override hydra/job_logging: default
   - _self_
 

@@ -80,3 +80,10 @@ def test_every_claim_of_the_default_study_rests_on_1000_val_scenes(spec):
             assert cfg.rl.untrained_eval_scenes is None or cfg.rl.untrained_eval_scenes >= CLAIM_SCENES, overrides
         if checkpoints:
             assert cfg.rl.checkpoint_eval_scenes >= CLAIM_SCENES, overrides
+
+
+def test_a_row_setting_wins_over_its_table_setting():
+    """Table 3 evaluates checkpoints along training; its variant rows, which no claim reads there, turn them off."""
+    paper_row = to_config(_compose("ablation=rl_table", "row=transformer_kin"))
+    variant = to_config(_compose("ablation=rl_table", "row=transformer_kin_agents"))
+    assert paper_row.rl.checkpoint_eval_every > 0 and variant.rl.checkpoint_eval_every == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -11,7 +12,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
 from hybrid.config import register_configs, to_config
-from hybrid.stages import StageRunner, check_rows, rl_output_dir
+from hybrid.stages import StageRunner, check_rows
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 register_configs()
@@ -88,12 +89,19 @@ def test_rows_set_what_the_table_varies():
 
 
 def test_hybrid_residual_is_the_hybrid_on_table_3s_residual_policy():
-    """The main table's residual hybrid drives Table 3's residual policy: the same stage key, so a study trains it
-    once; only the hybrid row runs, under its own name, and row=main is the paper's job unchanged."""
+    """The main table's residual hybrid drives Table 3's residual policy (the same policy, env, reward, tracker
+    and PPO settings; the Table 3 row alone skips the checkpoint evaluations); only the hybrid row runs, under
+    its own name, and row=main is the paper's job unchanged."""
     hybrid = to_config(_compose("row=hybrid_residual"))
     table3 = to_config(_compose("row=transformer_kin_residual"))
     assert (hybrid.stage.name, hybrid.stage.rows) == ("hybrid", ["hybrid"])
-    assert rl_output_dir(hybrid) == rl_output_dir(table3)
+    assert (hybrid.policy, hybrid.env, hybrid.reward, hybrid.tracker) == (
+        table3.policy,
+        table3.env,
+        table3.reward,
+        table3.tracker,
+    )
+    assert dataclasses.replace(table3.rl, checkpoint_eval_every=hybrid.rl.checkpoint_eval_every) == hybrid.rl
     assert StageRunner._hybrid_row_name(SimpleNamespace(cfg=hybrid)) == "hybrid_residual"
     paper = to_config(_compose("row=main"))
     assert paper == to_config(_compose()) and StageRunner._hybrid_row_name(SimpleNamespace(cfg=paper)) == "hybrid"

@@ -5,10 +5,13 @@ defaults:
 rl:
   # Table 3's claims score these on the val scenes every row is scored on (1000 at profile=default), not on the
   # profile's subsets (250 untrained, 50 per checkpoint): the untrained check pairs the initial weights with the
-  # trained policy scene by scene, and the checkpoints behind "kinematics speeds up training" are its only data.
-  # Both are evaluation only: a policy trains bit for bit the same whatever the subset (README, "Outputs")
+  # trained policy scene by scene, and the checkpoints are all "kinematics speeds up training" rests on. A
+  # 1000-scene checkpoint evaluation costs about as much as the Transformer's whole training, so there are four
+  # (every 20000 agent-steps, not the profile's eight), and the variant rows, which no such claim reads, turn
+  # them off (conf/row/). Both are evaluation only: a policy trains bit for bit the same (README, "Outputs")
   untrained_eval_scenes: 1000
   checkpoint_eval_scenes: 1000
+  checkpoint_eval_every: 20000
 tracking:
   experiment: rl_table
   ablation: rl_table

@@ -6,3 +6,5 @@ defaults:
 row_name: transformer_kin_agents
 policy:
   context: lanes_agents
+rl:
+  checkpoint_eval_every: 0  # no claim reads a variant's checkpoints (conf/ablation/rl_table.yaml)

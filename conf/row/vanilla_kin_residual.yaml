@@ -11,3 +11,5 @@ policy:
 reward:
   goal_form: spline
   goal_sigma: 0.5
+rl:
+  checkpoint_eval_every: 0  # no claim reads a variant's checkpoints (conf/ablation/rl_table.yaml)
