@@ -8,7 +8,8 @@ rl:
   # trained policy scene by scene, and the checkpoints are all "kinematics speeds up training" rests on. A
   # 1000-scene checkpoint evaluation costs about as much as the Transformer's whole training, so there are four
   # (every 20000 agent-steps, not the profile's eight), and the variant rows, which no such claim reads, turn
-  # them off (conf/row/). Both are evaluation only: a policy trains bit for bit the same (README, "Outputs")
+  # them off (conf/row/). The subset's size leaves training unchanged; where the checkpoints fall does not
+  # (a policy evaluated at other steps trains to other weights: README, "Outputs")
   untrained_eval_scenes: 1000
   checkpoint_eval_scenes: 1000
   checkpoint_eval_every: 20000
