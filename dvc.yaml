@@ -5,7 +5,7 @@
 # the row and ablation yamls of its own sweep: a new table's yamls leave the other tables' stages as they are
 # (tests/test_pipeline.py checks that every yaml a stage's jobs compose is among its deps). A rerun
 # stage is cheap where nothing it uses changed: each row is keyed by its config and the source of the modules
-# scoring it can run (hybrid/stages.py), and a row whose key matches a finished run in the store, or a committed
+# it runs (hybrid/stages.py, register_row), and a row whose key matches a finished run in the store, or a committed
 # run in results/ (hybrid/tracking/committed.py), is not computed again; stage outputs are cached the same way
 # under .cache/stages. So each stage depends on the whole package here and the finer decision is the keys'.
 stages:

@@ -20,7 +20,7 @@ import numpy as np
 from hybrid.config import Config
 from hybrid.core.errors import UserError
 from hybrid.core.files import atomic_write, file_lock
-from hybrid.core.hashing import code_hash, config_hash
+from hybrid.core.hashing import code_hash, config_hash, module_path
 from hybrid.core.prediction import KeyPositions, Prediction
 from hybrid.core.registry import Registry
 from hybrid.core.validation import ConfigError
@@ -57,16 +57,23 @@ class NonFiniteResult(UserError):
 # what each stage's outputs are built by: their import closures key the outputs (hybrid/core/hashing.py)
 DL_STAGE_MODULES = ("hybrid.dl.train", "hybrid.dl.predictor")
 RL_STAGE_MODULES = ("hybrid.rl.ppo", "hybrid.rl.rollout")
-# what scores a row: this module's closure (every stage, predictor, metric and the run logging), so a row's
-# finished run is reused until code it runs changes, whatever else a commit touches (reports, predict, docs)
-ROW_MODULES = (__name__,)
+# what every row runs besides this module: the splits, the dataset card, the metrics and the run logging
+SCORING_MODULES = ("hybrid.data.sources", "hybrid.data.describe", "hybrid.eval.evaluate", "hybrid.tracking.runs")
+# what the rows run on top of SCORING_MODULES, by part (a row names its parts where it is registered)
+BASELINE_MODULES = ("hybrid.eval.baselines",)
+DL_ROW_MODULES = (*DL_STAGE_MODULES, "hybrid.tracking.lightning")  # the DL stage, trained or found
+TRACKER_MODULES = ("hybrid.rl.rollout", "hybrid.rl.subscene")  # the bicycle model, the tracker, the sub-scenes
+RL_ROW_MODULES = (*RL_STAGE_MODULES, "hybrid.rl.subscene", "hybrid.tracking.recording")  # PPO, its rollouts
 RL_TRAINING_LOG = "training_log.json"  # beside policy.zip: the metrics its training logged, replayed on reuse
 KEY_LENGTH = 16  # hex digits of a stage output's folder name and of a row's config hash
 
 
-def row_code_hash() -> str:
-    """The code part of a row's key: the source of every module that scoring a row can run."""
-    return code_hash(*ROW_MODULES)[:KEY_LENGTH]
+def row_code_hash(kind: str) -> str:
+    """The code part of a row's key: this module's own source and that of every module the row `kind` can
+    run (`SCORING_MODULES` and its own, with their imports), so an edit to one stage recomputes the rows that
+    run it and no other, and an edit to reports, predict or docs none."""
+    own = module_path(__name__).read_bytes().decode()
+    return config_hash(own, code_hash(*SCORING_MODULES, *ROW_MODULES[kind]))[:KEY_LENGTH]
 
 
 def dl_output_dir(cfg: Config) -> Path:
@@ -82,8 +89,20 @@ def rl_output_dir(cfg: Config) -> Path:
     return Path(cfg.work_dir) / "rl" / key[:KEY_LENGTH]
 
 
-# the rows `stage.rows` may name, each a StageRunner method that runs and logs it (a new row is one more method)
+# the rows `stage.rows` may name, each a StageRunner method that runs and logs it (a new row is one more method),
+# and the modules each runs besides this one and SCORING_MODULES: they key its finished runs (`row_code_hash`)
 ROWS: Registry[Callable[[StageRunner], None]] = Registry("stage.rows[*]")
+ROW_MODULES: dict[str, tuple[str, ...]] = {}
+
+
+def register_row(kind: str, *modules: str) -> Callable[[Callable[[StageRunner], None]], Callable[[StageRunner], None]]:
+    """Register a row method under `kind`, with the project modules it calls into (`ROW_MODULES`)."""
+
+    def register(method: Callable[[StageRunner], None]) -> Callable[[StageRunner], None]:
+        ROW_MODULES[kind] = modules
+        return ROWS.register(kind)(method)
+
+    return register
 
 
 def check_rows(cfg: Config) -> None:
@@ -118,10 +137,10 @@ class StageRunner:
             log.info("test split: %d scenes without ground-truth futures; no test_* metrics", len(test))
         self.results: Results = {}
         self._dl = None  # the DL predictor, once a row has trained or loaded it
-        config = dataclasses.asdict(cfg)
-        config.pop("tracking")
-        self.code_hash = row_code_hash()
-        self.config_hash = config_hash(config, self.code_hash, self.data.manifest_hash)[:KEY_LENGTH]
+        self.job_config = dataclasses.asdict(cfg)
+        self.job_config.pop("tracking")
+        # the keys of the row being run (`_key_row`)
+        self.code_hash = self.config_hash = ""
         self.reference_hash: str | None = None  # of the reference row being run, None for any other row
 
     # ---- rows -------------------------------------------------------------------------------
@@ -130,7 +149,7 @@ class StageRunner:
         and reference rows that another job of this sweep already ran on the same data and seed."""
         for kind in self.cfg.stage.rows:
             name = self._row_name(kind)
-            self.reference_hash = self._reference_hash(kind)
+            self._key_row(kind)
             key = self.reference_hash or self.config_hash
             # a command, or a job of this sweep, started beside this one for the same row waits here, then skips it
             with file_lock(self.work_dir / "locks" / f"{name.replace('/', '_')}-{key}.lock"):
@@ -150,6 +169,13 @@ class StageRunner:
         if finished is None and self.reference_hash is not None:
             finished = self.tracker.finished_row(name, "reference_hash", self.reference_hash, this_parent_only=not skip)
         return finished
+
+    def _key_row(self, kind: str) -> None:
+        """The keys of the row `kind`: its code, the job's config (without tracking) with the data's manifest,
+        and for a reference row the narrower reference hash."""
+        self.code_hash = row_code_hash(kind)
+        self.config_hash = config_hash(self.job_config, self.code_hash, self.data.manifest_hash)[:KEY_LENGTH]
+        self.reference_hash = self._reference_hash(kind)
 
     def _reference_hash(self, kind: str) -> str | None:
         """A reference row's hash covers only what it reads (data, seed, evaluation, its own settings) and
@@ -176,21 +202,21 @@ class StageRunner:
             return self._hybrid_row_name()
         return kind
 
-    @ROWS.register("cv")
+    @register_row("cv", *BASELINE_MODULES)
     def _row_cv(self) -> None:
         with self._row_run("cv") as run:
             predictor = ConstantVelocityPredictor(num_modes=self.cfg.model.num_modes)
             for split, scenes in self._scored_splits():
                 self._evaluate(run, "cv", predictor.predict(scenes), split=split)
 
-    @ROWS.register("lane_follow")
+    @register_row("lane_follow", *BASELINE_MODULES)
     def _row_lane_follow(self) -> None:
         with self._row_run("lane_follow") as run:
             predictor = LaneFollowingPredictor(num_modes=self.cfg.model.num_modes)
             for split, scenes in self._scored_splits():
                 self._evaluate(run, "lane_follow", predictor.predict(scenes), split=split)
 
-    @ROWS.register("dl")
+    @register_row("dl", *DL_ROW_MODULES)
     def _row_dl(self) -> None:
         row = self._dl_row_name()
         with self._row_run(row) as run:
@@ -201,11 +227,11 @@ class StageRunner:
                 self._key_positions(predictor, run, "test")
                 self._evaluate(run, row, predictor.predict(self.test), split="test")
 
-    @ROWS.register("dl_spline")
+    @register_row("dl_spline", *DL_ROW_MODULES, *BASELINE_MODULES)
     def _row_dl_spline(self) -> None:
         self._dl_keys_spline("dl_spline", calibrated=True)
 
-    @ROWS.register("dl_nocalib_spline")
+    @register_row("dl_nocalib_spline", *DL_ROW_MODULES, *BASELINE_MODULES)
     def _row_dl_nocalib_spline(self) -> None:
         self._dl_keys_spline("dl_nocalib_spline", calibrated=False)
 
@@ -218,7 +244,7 @@ class StageRunner:
                 prediction = SplinePredictor(keys, calibrated=calibrated).predict(scenes)
                 self._evaluate(run, row, prediction, split=split)
 
-    @ROWS.register("dl_tracker")
+    @register_row("dl_tracker", *DL_ROW_MODULES, *TRACKER_MODULES)
     def _row_dl_tracker(self) -> None:
         with self._row_run("dl_tracker") as run:
             predictor = self._dl_predictor(run)
@@ -229,7 +255,7 @@ class StageRunner:
                 extra = {f"{split}_goal_reach_rate": self._goal_reach(rollout.trajectories, keys)}
                 self._evaluate(run, "dl_tracker", rollout.prediction(), extra, split=split)
 
-    @ROWS.register("tracker")
+    @register_row("tracker", *TRACKER_MODULES)
     def _row_tracker(self) -> None:
         with self._row_run("tracker") as run:
             keys = self._ground_truth_keys()
@@ -256,7 +282,7 @@ class StageRunner:
         cfg = self.cfg
         return TrackerPredictor(cfg.tracker, self._tracker_env(), cfg.reward, cfg.rl)
 
-    @ROWS.register("rl")
+    @register_row("rl", *RL_ROW_MODULES)
     def _row_rl(self) -> None:
         row = self._rl_row_name()
         with self._row_run(row) as run:
@@ -277,7 +303,7 @@ class StageRunner:
             self._evaluate(run, row, rollout.prediction(), extra)
             self._record(run, keys, rollout, dl_prediction=None)
 
-    @ROWS.register("spline")
+    @register_row("spline", *BASELINE_MODULES, "hybrid.rl.subscene")
     def _row_spline(self) -> None:
         with self._row_run("spline") as run:
             keys = self._ground_truth_keys()
@@ -285,7 +311,7 @@ class StageRunner:
             extra = {"val_goal_reach_rate": self._goal_reach(prediction.trajectories, keys)}
             self._evaluate(run, "spline", prediction, extra)
 
-    @ROWS.register("hybrid")
+    @register_row("hybrid", *DL_ROW_MODULES, *RL_ROW_MODULES, "hybrid.eval.figures")
     def _row_hybrid(self) -> None:
         row = self._hybrid_row_name()
         with self._row_run(row) as run:

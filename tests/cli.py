@@ -1,6 +1,7 @@
 """`python -m hybrid.train` as a user types it, run in a scratch workspace, and its MLflow store read back.
 
-Shared by the CLI tests (tests/test_train_cli.py) and the reliability suite (tests/reliability/).
+Shared by the CLI tests (tests/test_train_cli.py) and the reliability suite (tests/reliability/); `run_in_process`
+is one such job in the test's own process, for tests that look inside it.
 """
 
 from __future__ import annotations
@@ -12,9 +13,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
 
+from hybrid.config import register_configs, to_config
+from hybrid.stages import Results, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
+from hybrid.tracking.runs import Tracker
 
 REPO = Path(__file__).resolve().parents[1]
 # the smallest runs that still go through every step of a stage
@@ -103,3 +109,18 @@ def experiment_runs(tracking_uri: str, experiment: str) -> list:
 
 def child_runs(runs: list) -> list:
     return [run for run in runs if "row" in run.data.tags]
+
+
+def run_in_process(workspace: Path, store: str, *overrides: str) -> Results:
+    """One job of `python -m hybrid.train`, in this process, with its own caches and stage outputs."""
+    workspace.mkdir(parents=True)
+    paths = [f"work_dir={workspace / 'stages'}", f"data.cache_dir={workspace / 'data'}"]
+    register_configs()
+    with initialize_config_dir(version_base="1.3", config_dir=str(REPO / "conf")):
+        cfg = compose("config", overrides=[*TINY, *paths, "tracking.skip_finished=false", *overrides])
+    config = to_config(cfg)
+    tracker = Tracker(store, config.tracking.experiment, None, "in_process", {})
+    try:
+        return run_stage(config, OmegaConf.to_yaml(cfg), tracker)
+    finally:
+        tracker.close()

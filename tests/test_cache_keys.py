@@ -18,7 +18,7 @@ from hybrid.config import Config
 from hybrid.core import hashing
 from hybrid.data.config import DataConfig
 from hybrid.data.sources import load_splits
-from hybrid.stages import dl_output_dir, rl_output_dir, row_code_hash
+from hybrid.stages import ROW_MODULES, dl_output_dir, rl_output_dir, row_code_hash
 
 AV1_FILES = ("2645.csv", "3700.csv", "3828.csv")
 
@@ -146,13 +146,26 @@ def test_data_cache_key_follows_the_generator_config(tmp_path: Path, monkeypatch
     assert calls == [40] * once + [12] * once
 
 
-def test_a_row_key_follows_the_code_that_scores_it_not_the_commit(package_copy: Path):
-    first = row_code_hash()
+def test_a_row_key_follows_the_code_that_row_runs_not_the_commit(package_copy: Path):
+    def row_keys() -> dict[str, str]:
+        return {kind: row_code_hash(kind) for kind in ROW_MODULES}
+
+    first = row_keys()
     edit(package_copy / "report.py")  # builds tables from finished runs
     edit(package_copy / "predict.py")  # writes leaderboard files
-    assert row_code_hash() == first  # a finished row stays reusable
-    edit(package_copy / "eval" / "metrics.py")  # scores every row
-    assert row_code_hash() != first
-    second = row_code_hash()
-    edit(package_copy / "tracking" / "runs.py")  # logs every row
-    assert row_code_hash() != second
+    before = row_keys()
+    assert before == first  # a finished row stays reusable
+    dl_rows = {"dl", "dl_spline", "dl_nocalib_spline", "dl_tracker", "hybrid"}
+    for path, rows in [
+        ("dl/train.py", dl_rows),  # the DL stage: the rows that read it and no other
+        ("rl/ppo.py", {"rl", "hybrid"}),  # PPO: the rows that train a policy
+        ("rl/vehicle.py", {"rl", "hybrid", "tracker", "dl_tracker"}),  # the bicycle model: every rollout
+        ("eval/figures.py", {"hybrid"}),  # Figure 4's panel
+        ("eval/metrics.py", set(first)),  # scores every row
+        ("tracking/runs.py", set(first)),  # logs every row
+        ("stages.py", set(first)),  # runs every row
+    ]:
+        edit(package_copy / path)
+        after = row_keys()
+        assert {kind for kind, key in after.items() if key != before[kind]} == rows, path
+        before = after

@@ -1,9 +1,9 @@
 """Reuse of the committed study (`results/`): a table row whose key matches a committed run is copied into the
 store instead of being computed again, so that a fresh clone's `dvc repro` computes only the rows that changed.
 
-A row's key (`config_hash`, or a reference row's `reference_hash`, both set by `hybrid.stages`) covers its whole
-config, the source of every module that scoring it can run and the data's manifest: a committed run with the same
-key is the run the row would make, up to floating-point noise. The copy is a finished child run of the job with
+A row's key (`config_hash`, or a reference row's `reference_hash`, both set by `hybrid.stages`) covers its
+config, the source of every module the row runs and the data's manifest: a committed run with the same key is the
+run the row would make, up to floating-point noise. The copy is a finished child run of the job with
 the committed run's final metrics, the curves and per-scene tables a report reads and (for the run the report
 takes it from) the Figure-4 panel; its `committed.*` tags name the run, commit and times that computed it, and a
 report cites those. Rerun recordings and stage outputs are not in `results/`, so a copy has neither.

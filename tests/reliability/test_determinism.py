@@ -7,18 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
-from hybrid.config import register_configs, to_config
 from hybrid.data.config import DataConfig
 from hybrid.data.scene import Scene
 from hybrid.data.sources import SPLITS, load_splits
-from hybrid.stages import Results, run_stage
-from hybrid.tracking.runs import Tracker
-from tests.cli import REPO, TINY, TINY_RL
-
-register_configs()
+from hybrid.stages import Results
+from tests.cli import TINY_RL, run_in_process
 
 
 def scene_arrays(scene: Scene) -> dict[str, np.ndarray]:
@@ -52,20 +46,6 @@ def test_synthetic_data_is_bit_identical_per_seed_and_differs_across_seeds(tmp_p
     positions = [s.agents.position for s in first.splits["train"]]
     other_positions = [s.agents.position for s in other.splits["train"]]
     assert not all(a.shape == b.shape and np.array_equal(a, b) for a, b in zip(positions, other_positions, strict=True))
-
-
-def run_in_process(workspace: Path, store: str, *overrides: str) -> Results:
-    """One job of `python -m hybrid.train`, in this process, with its own caches and stage outputs."""
-    workspace.mkdir(parents=True)
-    paths = [f"work_dir={workspace / 'stages'}", f"data.cache_dir={workspace / 'data'}"]
-    with initialize_config_dir(version_base="1.3", config_dir=str(REPO / "conf")):
-        cfg = compose("config", overrides=[*TINY, *paths, "tracking.skip_finished=false", *overrides])
-    config = to_config(cfg)
-    tracker = Tracker(store, config.tracking.experiment, None, "determinism", {})
-    try:
-        return run_stage(config, OmegaConf.to_yaml(cfg), tracker)
-    finally:
-        tracker.close()
 
 
 def val_metrics(results: Results) -> dict[str, dict[str, float]]:
