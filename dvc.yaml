@@ -1,5 +1,5 @@
 # The whole study: data → Table 2 → Table 3 → reward grid → goal width → Table 1 → Table 1 on the dense preset →
-# the hybrid at σ = 0.5 m → the DL stage at four epochs → reports/.
+# the hybrid at σ = 0.5 m → the DL stage at four epochs → Table 2 at three epochs → reports/.
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
 # the conf/ groups every job composes (a profile or a default it composes changes what every stage computes), plus
 # the row and ablation yamls of its own sweep: a new table's yamls leave the other tables' stages as they are
@@ -310,6 +310,43 @@ stages:
     metrics:
       - metrics/dl_epochs.json:
           cache: false
+  dl_table_epochs3:
+    # Table 2 with the DL stage trained three epochs (ablation=dl_table_epochs3; not a table of the paper)
+    cmd: >-
+      python -m hybrid.train -m ablation=dl_table_epochs3 profile=${profile} seed=${seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
+      && python -m hybrid.report --metrics dl_table_epochs3 --metrics-out metrics/dl_table_epochs3.json --profile ${profile}
+    deps:
+      - metrics/data.json
+      - hybrid
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/dl_table_epochs3.yaml
+      - conf/row/none.yaml
+      - conf/row/type_attr.yaml
+      - conf/row/dir_attr_type_stack.yaml
+      - conf/row/type_attr_dir_stack.yaml
+    params:
+      - profile
+      - seeds
+      - jobs
+      - threads
+    metrics:
+      - metrics/dl_table_epochs3.json:
+          cache: false
   report:
     cmd: python -m hybrid.report --profile ${profile}
     params:
@@ -325,6 +362,7 @@ stages:
       - metrics/main_table_dense.json
       - metrics/hybrid_goal_width.json
       - metrics/dl_epochs.json
+      - metrics/dl_table_epochs3.json
     outs:
       - reports/table1_main.md:
           cache: false
@@ -341,6 +379,8 @@ stages:
       - reports/hybrid_goal_width.md:
           cache: false
       - reports/dl_epochs.md:
+          cache: false
+      - reports/table2_dl_heterogeneity_epochs3.md:
           cache: false
       - reports/claims.md:
           cache: false
