@@ -1,5 +1,6 @@
 # The whole study: data → Table 2 → Table 3 → reward grid → goal width → Table 1 → Table 1 on the dense preset →
-# the hybrid at σ = 0.5 m → the DL stage at four epochs → Table 2 at three epochs → reports/.
+# the hybrid at σ = 0.5 m → the DL stage at four epochs → Table 2 at three epochs →
+# the residual hybrid at four DL epochs → reports/.
 # DVC does not compose Hydra configs, so each stage calls the CLI with explicit overrides and depends on
 # the conf/ groups every job composes (a profile or a default it composes changes what every stage computes), plus
 # the row and ablation yamls of its own sweep: a new table's yamls leave the other tables' stages as they are
@@ -347,6 +348,40 @@ stages:
     metrics:
       - metrics/dl_table_epochs3.json:
           cache: false
+  hybrid_dl_epochs4:
+    # the residual hybrid on the DL stage at four epochs (ablation=hybrid_dl_epochs4; not a table of the paper)
+    cmd: >-
+      python -m hybrid.train -m ablation=hybrid_dl_epochs4 profile=${profile} seed=${seeds}
+      hydra/launcher=joblib hydra.launcher.n_jobs=${jobs} num_threads=${threads}
+      && python -m hybrid.report --metrics hybrid_dl_epochs4 --metrics-out metrics/hybrid_dl_epochs4.json --profile ${profile}
+    deps:
+      - metrics/data.json
+      - hybrid
+      - conf/config.yaml
+      - conf/data
+      - conf/env
+      - conf/eval
+      - conf/hydra
+      - conf/model
+      - conf/policy
+      - conf/predict
+      - conf/profile
+      - conf/reward
+      - conf/rl
+      - conf/stage
+      - conf/tracker
+      - conf/tracking
+      - conf/trainer
+      - conf/ablation/hybrid_dl_epochs4.yaml
+      - conf/row/hybrid_residual_epochs4.yaml
+    params:
+      - profile
+      - seeds
+      - jobs
+      - threads
+    metrics:
+      - metrics/hybrid_dl_epochs4.json:
+          cache: false
   report:
     cmd: python -m hybrid.report --profile ${profile}
     params:
@@ -363,6 +398,7 @@ stages:
       - metrics/hybrid_goal_width.json
       - metrics/dl_epochs.json
       - metrics/dl_table_epochs3.json
+      - metrics/hybrid_dl_epochs4.json
     outs:
       - reports/table1_main.md:
           cache: false
@@ -381,6 +417,8 @@ stages:
       - reports/dl_epochs.md:
           cache: false
       - reports/table2_dl_heterogeneity_epochs3.md:
+          cache: false
+      - reports/hybrid_dl_epochs4.md:
           cache: false
       - reports/claims.md:
           cache: false
