@@ -207,7 +207,8 @@ def study_markdown(study: dict) -> list[str]:
     commits = ", ".join(f"`{commit[:7]}`" for commit in study["git_commits"])
     lines += [
         f"From `results/` (commit {commits}, profile {', '.join(study['profile'])}): the table stages' spans (first "
-        f"run to last) add up to {study['tables_seconds'] / 60:.0f} minutes. Minutes per row, median over its "
+        f"run to last, in each `dvc repro` that computed rows of the table) add up to "
+        f"{study['tables_seconds'] / 60:.0f} minutes. Minutes per row, median over its "
         "seeds, each under the load of the sweep's three jobs on the machine's cores; training is logged only by "
         "the job that trained the stage, so a row whose stage came from the stage cache or from another job "
         "shows — (`benchmarks/bench_study.py`).",

@@ -6,7 +6,8 @@ includes the checkpoint evaluations `checkpoint_eval_seconds` along training) wh
 and otherwise only its scoring: rows that read a stage another job trained (the main table's DL rows read
 Table 2's model, the hybrid reads Table 3's policy) log no training. Evaluation is the rest of the run:
 rollouts or DL inference over val and test, the per-scene tables, the recordings and figures. Figures are
-medians over the seeds; each table's span (its first run's start to its last run's end) is its stage's time.
+medians over the seeds; a table's time is its span (its first run's start to its last run's end) in each `dvc repro`
+(commit) that computed some of its rows, summed.
 Prints JSON: `python -m benchmarks.bench_study [--results DIR]`.
 """
 
@@ -41,8 +42,11 @@ def run(quick: bool = False, results: Path = RESULTS_DIR) -> dict:
     for (table, row), group in runs.groupby(["table", "row"], sort=True):
         figures = {column: float(group[column].median()) for column in columns}
         tables.setdefault(table, {})[row] = {**figures, "seeds": len(group)}
-    spans = runs.groupby("table").agg(start=("start_time", "min"), end=("end_time", "max"))
-    table_seconds = {table: float((span.end - span.start) / 1000) for table, span in spans.iterrows()}
+    # a table whose rows come from several `dvc repro` runs (one commit each) spent the sum of their spans, not
+    # the days between the first and the last
+    spans = runs.groupby(["table", "git_commit"]).agg(start=("start_time", "min"), end=("end_time", "max"))
+    seconds = ((spans["end"] - spans["start"]) / 1000).groupby(level="table").sum()
+    table_seconds = {str(table): float(value) for table, value in seconds.items()}
     commits = {table: sorted(group["git_commit"].unique()) for table, group in runs.groupby("table")}
     return {
         "found": True,

@@ -7,6 +7,7 @@ import json
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from benchmarks.__main__ import SCALING_FIGURE, main, targets
@@ -110,3 +111,31 @@ def test_per_agent_reference_env_matches_the_batched_env_on_a_lone_agent(goal_fo
         observation, reward, _, _ = batched.step(action[None])
         reference, reference_reward, _, _, _ = single.step(action)
         assert reward[0] == pytest.approx(reference_reward, abs=1e-5)
+
+
+def test_a_table_computed_by_two_study_runs_spends_the_sum_of_their_spans(tmp_path):
+    """Rows of one table from two `dvc repro` runs a day apart: the table took 10 + 5 minutes, not a day."""
+    from benchmarks.bench_study import run
+
+    minute, day = 60_000, 86_400_000
+    runs = pd.DataFrame(
+        {
+            "run_id": ["a", "b", "c"],
+            "table": ["rl_table"] * 3,
+            "row": ["spline", "vanilla", "vanilla"],
+            "seed": ["0", "0", "1"],
+            "profile": ["default"] * 3,
+            "git_commit": ["old", "new", "new"],
+            "start_time": [0, day, day + minute],
+            "end_time": [10 * minute, day + 4 * minute, day + 5 * minute],
+        }
+    )
+    metrics = pd.DataFrame({"run_id": ["b"], "key": ["rl_train_seconds"], "value": [120.0]})
+    runs.to_parquet(tmp_path / "runs.parquet")
+    metrics.to_parquet(tmp_path / "metrics.parquet")
+
+    study = run(results=tmp_path)
+
+    assert study["table_seconds"] == {"rl_table": pytest.approx(15 * 60)}
+    assert study["table_commits"] == {"rl_table": ["new", "old"]}
+    assert study["tables"]["rl_table"]["vanilla"]["training_seconds"] == pytest.approx(60.0)  # median of 120, 0
