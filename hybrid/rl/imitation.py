@@ -1,0 +1,134 @@
+"""Behaviour cloning of the kinematic tracker into a policy, with DAgger (Ross et al., 2011).
+
+The question it answers: can the paper's direct-action policy, from what it observes, represent the controller
+that reaches minADE ~0.23 m on the same ground-truth keys where PPO ends near 1.1 m? If a cloned policy gets
+close to the tracker, the policy class and its observation are not what limits PPO; if it does not, they are.
+
+Collect (observation, tracker action) pairs on the env's slots while the tracker drives, fit the policy's
+Gaussian mean to the tracker's action (mean squared error, the action's log-std untouched), then let the fitted
+policy drive, label the states it visits with the tracker's action, add them and refit: the policy learns to
+recover from its own mistakes, not only to follow the tracker's states.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from hybrid.core.validation import check_range
+from hybrid.rl.env import SubSceneVecEnv
+from hybrid.rl.tracker import KeyTracker
+
+Observations = dict[str, np.ndarray]
+RoundLogger = Callable[[dict[str, float]], None]  # one entry per fit: round, samples, loss, fit_seconds
+
+
+@dataclass
+class ImitationConfig:
+    """:param rounds: fits; every fit after the first adds the states the current policy visits (DAgger)
+    :param epochs: passes over the aggregated samples per fit
+    :param batch_size: samples per optimiser step
+    :param learning_rate: Adam's, a fresh optimiser per fit
+    :param episodes: tracker-driven episodes of the first dataset (each: every slot of the env for the horizon)
+    :param dagger_episodes: policy-driven episodes labelled and added after each fit
+    """
+
+    rounds: int = 3
+    epochs: int = 3
+    batch_size: int = 256
+    learning_rate: float = 3e-4
+    episodes: int = 40  # 76,800 samples on the default profile's 64 slots and 30 steps
+    dagger_episodes: int = 20
+
+    def __post_init__(self) -> None:
+        for name in ("rounds", "epochs", "batch_size", "episodes", "dagger_episodes"):
+            check_range(f"imitation.{name}", getattr(self, name), 1, 1_000_000)
+        check_range("imitation.learning_rate", self.learning_rate, 1e-8, 1.0)
+
+
+def deterministic_actions(policy: ActorCriticPolicy, observation: Observations) -> np.ndarray:
+    """The policy's mean actions [S, 2], clipped to the env's [-1, 1] as a rollout clips them."""
+    with torch.no_grad():
+        tensors = {key: torch.as_tensor(value, device=policy.device) for key, value in observation.items()}
+        actions = policy.get_distribution(tensors).get_actions(deterministic=True)
+    return np.clip(actions.cpu().numpy(), -1.0, 1.0)
+
+
+def collect(
+    env: SubSceneVecEnv, tracker: KeyTracker, episodes: int, policy: ActorCriticPolicy | None = None
+) -> tuple[Observations, np.ndarray]:
+    """The observations of `episodes` episodes of every slot, each labelled with the tracker's action there.
+    The tracker drives (`policy` None) or the policy does (DAgger): the labels are the tracker's either way."""
+    observations: list[Observations] = []
+    labels: list[np.ndarray] = []
+    observation = env.reset()
+    for _ in range(episodes * env.horizon):
+        label = tracker.act(env.state, env.key_path, env.t)  # the tracker row's path (hybrid/rl/rollout.py)
+        observations.append(observation)
+        labels.append(label)
+        action = label if policy is None else deterministic_actions(policy, observation)
+        observation, _, _, _ = env.step(action)
+    stacked = {key: np.concatenate([o[key] for o in observations]) for key in observations[0]}
+    return stacked, np.concatenate(labels)
+
+
+def fit_mean(
+    policy: ActorCriticPolicy,
+    observations: Observations,
+    labels: np.ndarray,
+    cfg: ImitationConfig,
+    generator: torch.Generator,
+) -> float:
+    """Regress the policy's action mean on `labels` for `cfg.epochs` passes; the last pass's mean loss."""
+    policy.set_training_mode(True)
+    optimiser = torch.optim.Adam(policy.parameters(), lr=cfg.learning_rate)
+    tensors = {key: torch.as_tensor(value, device=policy.device) for key, value in observations.items()}
+    target = torch.as_tensor(labels, device=policy.device)
+    losses: list[torch.Tensor] = []
+    for _ in range(cfg.epochs):
+        losses = []
+        for index in torch.randperm(len(target), generator=generator).split(cfg.batch_size):
+            index = index.to(policy.device)
+            mean = policy.get_distribution({key: value[index] for key, value in tensors.items()}).distribution.mean
+            loss = F.mse_loss(mean, target[index])
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            losses.append(loss.detach())
+    policy.set_training_mode(False)
+    return float(torch.stack(losses).mean())
+
+
+def behaviour_clone(
+    env: SubSceneVecEnv,
+    tracker: KeyTracker,
+    policy: ActorCriticPolicy,
+    cfg: ImitationConfig,
+    seed: int,
+    after_round: Callable[[int], dict[str, float]] | None = None,
+    log_round: RoundLogger | None = None,
+) -> None:
+    """Fit `policy` to `tracker` on `env` for `cfg.rounds` DAgger rounds, in place. `after_round(r)` (e.g. a
+    val score of the policy) is merged into round r's entry for `log_round`. `seed` orders the minibatches; the
+    env's own seed its episodes."""
+    generator = torch.Generator().manual_seed(seed)
+    observations, labels = collect(env, tracker, cfg.episodes)
+    for round_ in range(cfg.rounds):
+        started = time.perf_counter()
+        loss = fit_mean(policy, observations, labels, cfg, generator)
+        entry = {"round": float(round_), "samples": float(len(labels)), "loss": loss}
+        entry["fit_seconds"] = time.perf_counter() - started
+        if after_round is not None:
+            entry |= after_round(round_)
+        if log_round is not None:
+            log_round(entry)
+        if round_ + 1 < cfg.rounds:
+            more, more_labels = collect(env, tracker, cfg.dagger_episodes, policy)
+            observations = {key: np.concatenate([observations[key], more[key]]) for key in observations}
+            labels = np.concatenate([labels, more_labels])
