@@ -9,7 +9,7 @@ weights and scored again. The trailing arguments are the job's Hydra overrides, 
 
     python -m hybrid.imitate --rounds 3 --finetune-steps 80000 row=transformer_kin seed=0
 
-Prints a JSON line per entry (the initial weights, each round, the fine-tuned policy) and writes
+Prints a JSON line per entry (the tracker itself, the initial weights, each round, the fine-tuned policy) and writes
 `imitation.json` (the options, the job's overrides and every entry) and `policy.zip` (the SB3 PPO model
 after the last phase) under `--out`. Nothing here is part of a study's rows."""
 
@@ -35,14 +35,14 @@ from hybrid.rl.env import SubSceneVecEnv
 from hybrid.rl.imitation import ImitationConfig, behaviour_clone
 from hybrid.rl.pool import build_pool, scene_dt
 from hybrid.rl.ppo import make_model, save_atomically, training_pool_scenes
-from hybrid.rl.rollout import RLPredictor
+from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.rl.subscene import ground_truth_key_positions
 from hybrid.rl.tracker import KeyTracker
 from hybrid.runtime import configure_threads
 
 CONF_DIR = Path(__file__).parents[1] / "conf"
 SCORED = ("minADE", "minFDE", "DAC", "feasible_rate")
-Entry = dict[str, float | str]  # one line of the record: its phase (initial, clone, ppo) and what it measured
+Entry = dict[str, float | str]  # a line of the record: its phase (tracker, initial, clone, ppo) and what it measured
 
 
 def compose_job(overrides: list[str]) -> Config:
@@ -71,8 +71,10 @@ def run(imitation: ImitationConfig, cfg: Config, finetune_steps: int, val_scenes
     model = make_model(env, cfg.policy, cfg.rl, cfg.seed)
     val_keys = ground_truth_key_positions(val, cfg.rl.key_steps)
 
-    def score(_: int = 0) -> dict[str, float]:
-        predictor = RLPredictor(None, cfg.policy, cfg.env, cfg.reward, cfg.rl, policy=model.policy)
+    def score(_: int = 0, predictor: RLPredictor | TrackerPredictor | None = None) -> dict[str, float]:
+        """The val metrics of the policy as it is now (or of `predictor`)."""
+        if predictor is None:
+            predictor = RLPredictor(None, cfg.policy, cfg.env, cfg.reward, cfg.rl, policy=model.policy)
         prediction = predictor.predict(val, val_keys)
         metrics = evaluate(prediction, val, cfg.eval)
         scored = {f"val_{name}": float(metrics[name]) for name in SCORED if name in metrics}
@@ -88,6 +90,7 @@ def run(imitation: ImitationConfig, cfg: Config, finetune_steps: int, val_scenes
     def log_round(entry: dict[str, float]) -> None:
         log({"phase": "clone"} | entry)
 
+    log({"phase": "tracker"} | score(predictor=TrackerPredictor(cfg.tracker, cfg.env, cfg.reward, cfg.rl)))
     log({"phase": "initial"} | score())
     behaviour_clone(env, tracker, model.policy, imitation, cfg.seed, after_round=score, log_round=log_round)
     if finetune_steps > 0:  # PPO from the cloned weights, as a warm start would run it

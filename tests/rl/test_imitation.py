@@ -84,7 +84,7 @@ def test_the_command_scores_every_phase_and_writes_its_record_and_a_loadable_pol
     main([*options, "--val-scenes", "2", "--out", str(out), *job])
     printed = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
     record = json.loads((out / "imitation.json").read_text())
-    assert [e["phase"] for e in record["entries"]] == ["initial", "clone", "clone", "ppo"]
+    assert [e["phase"] for e in record["entries"]] == ["tracker", "initial", "clone", "clone", "ppo"]
     assert record["entries"] == printed
     assert record["entries"][-1]["timesteps"] == 64
     assert all(np.isfinite(e["val_minADE"]) and 0 <= e["val_goal_reach_rate"] <= 1 for e in record["entries"])
