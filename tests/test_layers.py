@@ -25,6 +25,7 @@ ROOMS = {
     "hybrid.train": (6, "entry"),
     "hybrid.report": (6, "entry"),
     "hybrid.predict": (6, "entry"),
+    "hybrid.imitate": (6, "entry"),
     "hybrid.data.prepare": (6, "entry"),
     "hybrid.runtime": (6, "entry"),  # the thread count each entry point sets once
 }
