@@ -35,6 +35,7 @@ from hybrid.rl.env import SubSceneVecEnv
 from hybrid.rl.imitation import ImitationConfig, behaviour_clone
 from hybrid.rl.pool import build_pool, scene_dt
 from hybrid.rl.ppo import make_model, save_atomically, training_pool_scenes
+from hybrid.rl.reward import total_reward
 from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.rl.subscene import ground_truth_key_positions
 from hybrid.rl.tracker import KeyTracker
@@ -72,14 +73,20 @@ def run(imitation: ImitationConfig, cfg: Config, finetune_steps: int, val_scenes
     val_keys = ground_truth_key_positions(val, cfg.rl.key_steps)
 
     def score(_: int = 0, predictor: RLPredictor | TrackerPredictor | None = None) -> dict[str, float]:
-        """The val metrics of the policy as it is now (or of `predictor`)."""
+        """The val metrics of the policy as it is now (or of `predictor`), and the mean episode return of each
+        reward term and of their weighted sum (own, before the sub-scene mix): did PPO trade one for the other?"""
         if predictor is None:
             predictor = RLPredictor(None, cfg.policy, cfg.env, cfg.reward, cfg.rl, policy=model.policy)
-        prediction = predictor.predict(val, val_keys)
+        rollout = predictor.rollout(val, val_keys)
+        prediction = rollout.prediction()
         metrics = evaluate(prediction, val, cfg.eval)
         scored = {f"val_{name}": float(metrics[name]) for name in SCORED if name in metrics}
-        reach = goal_reach_rate(prediction.trajectories, val_keys.calibrated, val_keys.steps, cfg.eval.miss_threshold)
-        return scored | {"val_goal_reach_rate": reach}
+        scored["val_goal_reach_rate"] = goal_reach_rate(
+            prediction.trajectories, val_keys.calibrated, val_keys.steps, cfg.eval.miss_threshold
+        )
+        returns = {name: terms.sum(axis=-1) for name, terms in rollout.reward_terms.items()}  # [N, K] per term
+        returns["return"] = total_reward(returns, cfg.reward)
+        return scored | {f"val_{name}": float(values.mean()) for name, values in returns.items()}
 
     entries: list[Entry] = []
 

@@ -88,6 +88,10 @@ def test_the_command_scores_every_phase_and_writes_its_record_and_a_loadable_pol
     assert record["entries"] == printed
     assert record["entries"][-1]["timesteps"] == 64
     assert all(np.isfinite(e["val_minADE"]) and 0 <= e["val_goal_reach_rate"] <= 1 for e in record["entries"])
+    weights = {"goal": 0.6, "smooth": 0.1, "collision": 0.5}  # the paper's (conf/reward/paper.yaml)
+    for entry in record["entries"]:  # the return is the weighted sum of the terms' returns
+        weighted = sum(weight * entry[f"val_{name}"] for name, weight in weights.items())
+        assert entry["val_return"] == pytest.approx(weighted, rel=1e-5)
     assert record["imitation"]["rounds"] == 2 and record["overrides"] == job
     assert PPO.load(out / "policy.zip").num_timesteps == 64
 
