@@ -5,7 +5,8 @@ tracker, from what it observes, and does PPO keep what it was given? It learns o
 (`rl.train_fraction` of the train split, ground-truth keys, `rl.num_envs` slots, the job's env and reward
 config), is scored after every round on the first `--val-scenes` val scenes with ground-truth keys (the
 rollout and metrics of Table 3's rows), and with `--finetune-steps` is then trained by PPO from the cloned
-weights and scored again. The trailing arguments are the job's Hydra overrides, as for `python -m hybrid.train`:
+weights (with `--critic-episodes`, after its value head is fitted to the cloned policy's returns) and scored
+again. The trailing arguments are the job's Hydra overrides, as for `python -m hybrid.train`:
 
     python -m hybrid.imitate --rounds 3 --finetune-steps 80000 row=transformer_kin seed=0
 
@@ -22,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+import torch
 from hydra import compose, initialize_config_dir
 
 from hybrid.config import Config, register_configs, to_config
@@ -32,7 +34,7 @@ from hybrid.data.sources import load_splits
 from hybrid.eval.evaluate import evaluate
 from hybrid.eval.metrics import goal_reach_rate
 from hybrid.rl.env import SubSceneVecEnv
-from hybrid.rl.imitation import ImitationConfig, behaviour_clone
+from hybrid.rl.imitation import ImitationConfig, behaviour_clone, warm_up_critic
 from hybrid.rl.pool import build_pool, scene_dt
 from hybrid.rl.ppo import make_model, save_atomically, training_pool_scenes
 from hybrid.rl.reward import total_reward
@@ -43,7 +45,7 @@ from hybrid.runtime import configure_threads
 
 CONF_DIR = Path(__file__).parents[1] / "conf"
 SCORED = ("minADE", "minFDE", "DAC", "feasible_rate")
-Entry = dict[str, float | str]  # a line of the record: its phase (tracker, initial, clone, ppo) and what it measured
+Entry = dict[str, float | str]  # a record line: its phase (tracker, initial, clone, critic, ppo), what it measured
 
 
 def compose_job(overrides: list[str]) -> Config:
@@ -102,6 +104,10 @@ def run(imitation: ImitationConfig, cfg: Config, finetune_steps: int, val_scenes
     behaviour_clone(env, tracker, model.policy, imitation, cfg.seed, after_round=score, log_round=log_round)
     if finetune_steps > 0:  # PPO from the cloned weights, as a warm start would run it
         started = time.perf_counter()
+        if imitation.critic_episodes > 0:
+            loss = warm_up_critic(env, model.policy, imitation, cfg.rl.gamma, torch.Generator().manual_seed(cfg.seed))
+            log({"phase": "critic", "loss": loss, "critic_seconds": time.perf_counter() - started})
+            started = time.perf_counter()
         model.learn(finetune_steps)
         seconds = time.perf_counter() - started
         log({"phase": "ppo", "timesteps": float(model.num_timesteps), "ppo_seconds": seconds} | score())

@@ -37,6 +37,9 @@ class ImitationConfig:
     :param learning_rate: Adam's, a fresh optimiser per fit
     :param episodes: tracker-driven episodes of the first dataset (each: every slot of the env for the horizon)
     :param dagger_episodes: policy-driven episodes labelled and added after each fit
+    :param critic_episodes: episodes of the cloned policy whose returns the value head is fitted to before PPO
+        fine-tunes it (`warm_up_critic`; 0: none, PPO starts from the initial value head)
+    :param critic_epochs: passes over those episodes
     """
 
     rounds: int = 3
@@ -45,10 +48,13 @@ class ImitationConfig:
     learning_rate: float = 3e-4
     episodes: int = 40  # 76,800 samples on the default profile's 64 slots and 30 steps
     dagger_episodes: int = 20
+    critic_episodes: int = 0
+    critic_epochs: int = 5
 
     def __post_init__(self) -> None:
-        for name in ("rounds", "epochs", "batch_size", "episodes", "dagger_episodes"):
+        for name in ("rounds", "epochs", "batch_size", "episodes", "dagger_episodes", "critic_epochs"):
             check_range(f"imitation.{name}", getattr(self, name), 1, 1_000_000)
+        check_range("imitation.critic_episodes", self.critic_episodes, 0, 1_000_000)
         check_range("imitation.learning_rate", self.learning_rate, 1e-8, 1.0)
 
 
@@ -132,3 +138,47 @@ def behaviour_clone(
             more, more_labels = collect(env, tracker, cfg.dagger_episodes, policy)
             observations = {key: np.concatenate([observations[key], more[key]]) for key in observations}
             labels = np.concatenate([labels, more_labels])
+
+
+def warm_up_critic(
+    env: SubSceneVecEnv, policy: ActorCriticPolicy, cfg: ImitationConfig, gamma: float, generator: torch.Generator
+) -> float:
+    """Fit the value head to the discounted returns of `cfg.critic_episodes` episodes of the policy as PPO runs
+    it (actions sampled), leaving the actor and the shared features as they are: PPO's first advantages then
+    rate the cloned policy's actions instead of coming from a random critic. Returns the last pass's mean loss.
+
+    An episode ends at the horizon without bootstrapping, as SB3 treats the env's episode end."""
+    observations: list[Observations] = []
+    rewards: list[np.ndarray] = []
+    observation = env.reset()
+    for _ in range(cfg.critic_episodes * env.horizon):
+        with torch.no_grad():
+            tensors = {key: torch.as_tensor(value, device=policy.device) for key, value in observation.items()}
+            action = policy.get_distribution(tensors).get_actions(deterministic=False).cpu().numpy()
+        observations.append(observation)
+        observation, reward, _, _ = env.step(np.clip(action, -1.0, 1.0))
+        rewards.append(reward)
+    returns = np.empty((len(rewards), env.num_envs), np.float32)
+    following = np.zeros(env.num_envs, np.float32)
+    for step in reversed(range(len(rewards))):
+        if (step + 1) % env.horizon == 0:  # every slot's episode ends together
+            following[:] = 0.0
+        following = rewards[step] + gamma * following
+        returns[step] = following
+    tensors = {key: torch.as_tensor(np.concatenate([o[key] for o in observations])) for key in observations[0]}
+    target = torch.as_tensor(returns.reshape(-1), device=policy.device)
+    critic = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+    optimiser = torch.optim.Adam(critic, lr=cfg.learning_rate)
+    policy.set_training_mode(True)
+    losses: list[torch.Tensor] = []
+    for _ in range(cfg.critic_epochs):
+        losses = []
+        for index in torch.randperm(len(target), generator=generator).split(cfg.batch_size):
+            batch = {key: value[index].to(policy.device) for key, value in tensors.items()}
+            loss = F.mse_loss(policy.predict_values(batch).flatten(), target[index.to(policy.device)])
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            losses.append(loss.detach())
+    policy.set_training_mode(False)
+    return float(torch.stack(losses).mean())

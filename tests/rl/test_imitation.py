@@ -11,7 +11,13 @@ from hybrid.data.synthetic.generate import generate_scenes
 from hybrid.imitate import main
 from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import SubSceneVecEnv
-from hybrid.rl.imitation import ImitationConfig, behaviour_clone, collect, deterministic_actions
+from hybrid.rl.imitation import (
+    ImitationConfig,
+    behaviour_clone,
+    collect,
+    deterministic_actions,
+    warm_up_critic,
+)
 from hybrid.rl.pool import build_pool
 from hybrid.rl.ppo import make_model
 from hybrid.rl.subscene import ground_truth_key_positions
@@ -66,6 +72,20 @@ def test_cloning_brings_the_policy_mean_near_the_trackers_actions_and_dagger_add
     assert not policy.training  # left in evaluation mode, as a rollout expects
 
 
+def test_the_critic_warm_up_fits_the_value_head_to_the_returns_and_leaves_the_actor_as_it_was(setting):
+    env, tracker, policy = setting
+    behaviour_clone(env, tracker, policy, ImitationConfig(rounds=1, epochs=2, episodes=1), seed=0)
+    env.seed(0)
+    observations, _ = collect(env, tracker, episodes=1)
+    actions = deterministic_actions(policy, observations)
+    losses = []
+    for epochs in (1, 20):  # fresh episodes each time, alike: the value head learns to predict their returns
+        cfg = ImitationConfig(critic_episodes=2, critic_epochs=epochs, batch_size=64, learning_rate=1e-3)
+        losses.append(warm_up_critic(env, policy, cfg, 0.95, torch.Generator().manual_seed(0)))
+    assert losses[1] < 0.5 * losses[0]
+    np.testing.assert_array_equal(deterministic_actions(policy, observations), actions)
+
+
 def test_fits_are_reproducible_by_seed(setting):
     env, tracker, _ = setting
     weights = []
@@ -80,16 +100,18 @@ def test_fits_are_reproducible_by_seed(setting):
 def test_the_command_scores_every_phase_and_writes_its_record_and_a_loadable_policy(tmp_path, capsys):
     out = tmp_path / "imitation"
     job = [*TINY, *TINY_RL, f"data.cache_dir={tmp_path / 'data'}", "row=transformer_kin", "num_threads=1"]
-    options = ["--rounds", "2", "--epochs", "1", "--episodes", "1", "--dagger-episodes", "1", "--finetune-steps", "64"]
+    options = ["--rounds", "2", "--epochs", "1", "--episodes", "1", "--dagger-episodes", "1", "--critic-episodes", "1"]
+    options += ["--finetune-steps", "64"]
     main([*options, "--val-scenes", "2", "--out", str(out), *job])
     printed = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
     record = json.loads((out / "imitation.json").read_text())
-    assert [e["phase"] for e in record["entries"]] == ["tracker", "initial", "clone", "clone", "ppo"]
+    assert [e["phase"] for e in record["entries"]] == ["tracker", "initial", "clone", "clone", "critic", "ppo"]
     assert record["entries"] == printed
     assert record["entries"][-1]["timesteps"] == 64
-    assert all(np.isfinite(e["val_minADE"]) and 0 <= e["val_goal_reach_rate"] <= 1 for e in record["entries"])
+    scored = [e for e in record["entries"] if e["phase"] != "critic"]
+    assert all(np.isfinite(e["val_minADE"]) and 0 <= e["val_goal_reach_rate"] <= 1 for e in scored)
     weights = {"goal": 0.6, "smooth": 0.1, "collision": 0.5}  # the paper's (conf/reward/paper.yaml)
-    for entry in record["entries"]:  # the return is the weighted sum of the terms' returns
+    for entry in scored:  # the return is the weighted sum of the terms' returns
         weighted = sum(weight * entry[f"val_{name}"] for name, weight in weights.items())
         assert entry["val_return"] == pytest.approx(weighted, rel=1e-5)
     assert record["imitation"]["rounds"] == 2 and record["overrides"] == job
