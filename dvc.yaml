@@ -96,6 +96,8 @@ stages:
       - conf/row/transformer_kin_agents.yaml
       - conf/row/vanilla_kin_residual.yaml
       - conf/row/transformer_kin_residual.yaml
+      - conf/row/vanilla_kin_dagger.yaml
+      - conf/row/transformer_kin_dagger.yaml
     params:
       - profile
       - seeds

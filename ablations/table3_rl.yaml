@@ -28,6 +28,8 @@ rows:
   - {key: transformer_kin_agents, label: "Transformer-PPO + kinematics, K/V = lanes + agents (our variant)"}
   - {key: vanilla_kin_residual, label: "Vanilla-PPO + kinematics, residual on the tracker, spline path (our variant)"}
   - {key: transformer_kin_residual, label: "Transformer-PPO + kinematics, residual on the tracker, spline path (our variant)"}
+  - {key: vanilla_kin_dagger, label: "Vanilla policy + kinematics, trained by DAgger on the tracker instead of PPO (our variant)"}
+  - {key: transformer_kin_dagger, label: "Transformer policy + kinematics, trained by DAgger on the tracker instead of PPO (our variant)"}
   - {key: spline, label: Cubic spline through the key positions (reference)}
   - {key: tracker, label: Kinematic tracker along the key positions (reference)}
 # The claims this table tests (hybrid/report.py): `better` beats `worse` on `metric` (per-scene, paired over
@@ -58,3 +60,12 @@ claims:
      worse: transformer, worse_split: val_untrained, metric: minADE}
   - {claim: "RL (our check): Transformer PPO + kinematics beats its own untrained initialisation",
      better: transformer_kin, worse: transformer_kin, worse_split: val_untrained, metric: minADE}
+  # the same policies, observations and direct action, trained by imitation of the tracker (DAgger) instead of PPO
+  - {claim: "RL (our check): trained by DAgger on the tracker instead of by PPO, the paper's Transformer policy +
+       kinematics is more accurate", better: transformer_kin_dagger, worse: transformer_kin, metric: minADE}
+  - {claim: "RL (our check): trained by DAgger on the tracker instead of by PPO, the vanilla policy + kinematics is
+       more accurate", better: vanilla_kin_dagger, worse: vanilla_kin, metric: minADE}
+  - {claim: "RL (our check): trained by DAgger, the Transformer policy beats the vanilla one (kinematics)",
+     better: transformer_kin_dagger, worse: vanilla_kin_dagger, metric: minADE}
+  - {claim: "RL (our check): trained by DAgger, the Transformer policy + kinematics beats the tracker it imitates",
+     better: transformer_kin_dagger, worse: tracker, metric: minADE}

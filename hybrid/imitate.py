@@ -33,14 +33,11 @@ from hybrid.core.validation import ConfigError, check_range
 from hybrid.data.sources import load_splits
 from hybrid.eval.evaluate import evaluate
 from hybrid.eval.metrics import goal_reach_rate
-from hybrid.rl.env import SubSceneVecEnv
-from hybrid.rl.imitation import ImitationConfig, behaviour_clone, warm_up_critic
-from hybrid.rl.pool import build_pool, scene_dt
-from hybrid.rl.ppo import make_model, save_atomically, training_pool_scenes
+from hybrid.rl.imitation import ImitationConfig, behaviour_clone, training_setup, warm_up_critic
+from hybrid.rl.ppo import save_atomically
 from hybrid.rl.reward import total_reward
 from hybrid.rl.rollout import RLPredictor, TrackerPredictor
 from hybrid.rl.subscene import ground_truth_key_positions
-from hybrid.rl.tracker import KeyTracker
 from hybrid.runtime import configure_threads
 
 CONF_DIR = Path(__file__).parents[1] / "conf"
@@ -64,14 +61,7 @@ def run(imitation: ImitationConfig, cfg: Config, finetune_steps: int, val_scenes
         )
     data = load_splits(cfg.data)
     train, val = data.splits["train"], data.splits["val"][:val_scenes]
-    pool_scenes = [train[i] for i in training_pool_scenes(train, cfg.rl.train_fraction, cfg.seed)]
-    pool = build_pool(pool_scenes, ground_truth_key_positions(pool_scenes, cfg.rl.key_steps), cfg.env, cfg.rl)
-    dt = scene_dt(pool_scenes)
-    env = SubSceneVecEnv(
-        pool, cfg.env, cfg.reward, cfg.rl.key_steps, dt, cfg.rl.num_envs, cfg.seed, policy_cfg=cfg.policy
-    )  # PPO's own training env: the same slots and packings as the RL stage's
-    tracker = KeyTracker(cfg.env, cfg.tracker, dt)
-    model = make_model(env, cfg.policy, cfg.rl, cfg.seed)
+    env, tracker, model = training_setup(train, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.tracker, cfg.seed)
     val_keys = ground_truth_key_positions(val, cfg.rl.key_steps)
 
     def score(_: int = 0, predictor: RLPredictor | TrackerPredictor | None = None) -> dict[str, float]:

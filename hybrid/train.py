@@ -13,6 +13,7 @@ from rich.table import Table
 from hybrid.config import Config, register_configs, to_config
 from hybrid.core.console import quiet_console
 from hybrid.core.errors import exit_on_user_error
+from hybrid.imitation_rows import register_rows
 from hybrid.runtime import configure_threads
 from hybrid.stages import Results, check_rows, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
@@ -89,6 +90,7 @@ def make_tracker(config: Config, uri: str) -> Tracker:
 @exit_on_user_error("hybrid.train")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
+    register_rows()
     check_rows(config)
     quiet_console()
     configure_threads(config.num_threads)  # the one place the process's thread count is set

@@ -132,7 +132,7 @@ def test_predictor_rows_select_one_row_of_their_stage(row, stage, rows):
             "rl",
             {
                 "row": "vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents,vanilla_kin_residual,"
-                "transformer_kin_residual",
+                "transformer_kin_residual,vanilla_kin_dagger,transformer_kin_dagger",
                 "seed": "0,1,2",
             },
         ),

@@ -86,6 +86,8 @@ RL_MEANS = {
     "transformer_kin_agents": 0.85,
     "vanilla_kin_residual": 0.52,
     "transformer_kin_residual": 0.48,
+    "vanilla_kin_dagger": 0.55,
+    "transformer_kin_dagger": 0.53,
     "spline": 0.81,
     "tracker": 0.5,
 }
@@ -234,8 +236,13 @@ def test_claims_json_has_every_claim_with_its_interval(study):
     assert all(set(e) >= JSON_KEYS for e in entries)
     by_claim = {e["claim"]: e for e in entries}
     # the specs have the tracker and dl_tracker rows: their claims are listed (Table 3's, the paper's hybrid's and
-    # the residual hybrid's)
-    assert sum("tracker" in claim for claim in by_claim) == 3
+    # the residual hybrid's), and so are the three of the rows trained by DAgger on the tracker
+    assert sum("tracker" in claim for claim in by_claim) == 6
+    dagger = by_claim[
+        "RL (our check): trained by DAgger on the tracker instead of by PPO, the paper's Transformer policy + "
+        "kinematics is more accurate"
+    ]
+    assert dagger["verdict"] == "replicated"  # fabricated means 0.53 vs 0.8
     specs = {spec["name"]: spec for spec in report.load_specs()}  # every claim of both specs has its rows here
     assert len(entries) == sum(len(specs[name]["claims"]) for name in ("rl_table", "main_table"))
     residual = by_claim["Hybrid, residual variant (our check): the residual action improves on the paper's hybrid"]

@@ -110,7 +110,7 @@ def test_rl_table_sweep_logs_every_row_once_and_a_readable_recording(workspace):
     result = train(workspace, *sweep, multirun=True, timeout=900)
     client, found = runs(workspace, "rl_table", ablation="rl_table")
     names = sorted(r.info.run_name for r in found)
-    # the spline and tracker references read no policy: one run of each serves the sweep's seven jobs
+    # the spline and tracker references read no policy: one run of each serves the sweep's nine jobs
     rows = (
         "vanilla",
         "vanilla_kin",
@@ -119,6 +119,8 @@ def test_rl_table_sweep_logs_every_row_once_and_a_readable_recording(workspace):
         "transformer_kin_agents",
         "vanilla_kin_residual",
         "transformer_kin_residual",
+        "vanilla_kin_dagger",
+        "transformer_kin_dagger",
         "spline",
         "tracker",
     )

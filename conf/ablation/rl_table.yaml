@@ -20,5 +20,5 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      row: vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents,vanilla_kin_residual,transformer_kin_residual
+      row: vanilla,vanilla_kin,transformer,transformer_kin,transformer_kin_agents,vanilla_kin_residual,transformer_kin_residual,vanilla_kin_dagger,transformer_kin_dagger
       seed: 0,1,2

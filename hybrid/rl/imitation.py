@@ -13,7 +13,7 @@ recover from its own mistakes, not only to follow the tracker's states.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +22,12 @@ import torch.nn.functional as F
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from hybrid.core.validation import check_range
+from hybrid.data.scene import Scene
+from hybrid.rl.config import EnvConfig, PolicyConfig, RewardConfig, RLConfig, TrackerConfig
 from hybrid.rl.env import SubSceneVecEnv
+from hybrid.rl.pool import build_pool, scene_dt
+from hybrid.rl.ppo import HybridPPO, make_model, training_pool_scenes
+from hybrid.rl.subscene import ground_truth_key_positions
 from hybrid.rl.tracker import KeyTracker
 
 Observations = dict[str, np.ndarray]
@@ -42,7 +47,7 @@ class ImitationConfig:
     :param critic_epochs: passes over those episodes
     """
 
-    rounds: int = 3
+    rounds: int = 4  # the fit on the tracker's states, then 3 DAgger rounds (README: the error stops falling)
     epochs: int = 3
     batch_size: int = 256
     learning_rate: float = 3e-4
@@ -56,6 +61,25 @@ class ImitationConfig:
             check_range(f"imitation.{name}", getattr(self, name), 1, 1_000_000)
         check_range("imitation.critic_episodes", self.critic_episodes, 0, 1_000_000)
         check_range("imitation.learning_rate", self.learning_rate, 1e-8, 1.0)
+
+
+def training_setup(
+    scenes: list[Scene],
+    policy_cfg: PolicyConfig,
+    env_cfg: EnvConfig,
+    reward_cfg: RewardConfig,
+    rl_cfg: RLConfig,
+    tracker_cfg: TrackerConfig,
+    seed: int,
+) -> tuple[SubSceneVecEnv, KeyTracker, HybridPPO]:
+    """PPO's own training env (the `rl.train_fraction` pool of `scenes` with ground-truth keys, the same slots
+    and packings as `hybrid.rl.ppo.train_policy`), the tracker on its time step, and the row's initial model:
+    a clone and PPO start from the same weights and learn on the same sub-scenes."""
+    pool_scenes = [scenes[i] for i in training_pool_scenes(scenes, rl_cfg.train_fraction, seed)]
+    pool = build_pool(pool_scenes, ground_truth_key_positions(pool_scenes, rl_cfg.key_steps), env_cfg, rl_cfg)
+    dt = scene_dt(pool_scenes)
+    env = SubSceneVecEnv(pool, env_cfg, reward_cfg, rl_cfg.key_steps, dt, rl_cfg.num_envs, seed, policy_cfg=policy_cfg)
+    return env, KeyTracker(env_cfg, tracker_cfg, dt), make_model(env, policy_cfg, rl_cfg, seed)
 
 
 def deterministic_actions(policy: ActorCriticPolicy, observation: Observations) -> np.ndarray:
@@ -92,17 +116,35 @@ def fit_mean(
     generator: torch.Generator,
 ) -> float:
     """Regress the policy's action mean on `labels` for `cfg.epochs` passes; the last pass's mean loss."""
+
+    def mean(batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        return policy.get_distribution(batch).distribution.mean
+
+    return _regress(policy, policy.parameters(), mean, observations, labels, cfg.epochs, cfg, generator)
+
+
+def _regress(
+    policy: ActorCriticPolicy,
+    parameters: Iterable[torch.nn.Parameter],
+    predict: Callable[[dict[str, torch.Tensor]], torch.Tensor],
+    observations: Observations,
+    targets: np.ndarray,
+    epochs: int,
+    cfg: ImitationConfig,
+    generator: torch.Generator,
+) -> float:
+    """Fit `predict(observations)` to `targets` (mean squared error) with a fresh Adam over `parameters`, in
+    minibatches of `cfg.batch_size` ordered by `generator`; the last pass's mean loss."""
     policy.set_training_mode(True)
-    optimiser = torch.optim.Adam(policy.parameters(), lr=cfg.learning_rate)
+    optimiser = torch.optim.Adam(parameters, lr=cfg.learning_rate)
     tensors = {key: torch.as_tensor(value, device=policy.device) for key, value in observations.items()}
-    target = torch.as_tensor(labels, device=policy.device)
+    target = torch.as_tensor(targets, device=policy.device)
     losses: list[torch.Tensor] = []
-    for _ in range(cfg.epochs):
+    for _ in range(epochs):
         losses = []
         for index in torch.randperm(len(target), generator=generator).split(cfg.batch_size):
             index = index.to(policy.device)
-            mean = policy.get_distribution({key: value[index] for key, value in tensors.items()}).distribution.mean
-            loss = F.mse_loss(mean, target[index])
+            loss = F.mse_loss(predict({key: value[index] for key, value in tensors.items()}), target[index])
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -165,20 +207,10 @@ def warm_up_critic(
             following[:] = 0.0
         following = rewards[step] + gamma * following
         returns[step] = following
-    tensors = {key: torch.as_tensor(np.concatenate([o[key] for o in observations])) for key in observations[0]}
-    target = torch.as_tensor(returns.reshape(-1), device=policy.device)
+    stacked = {key: np.concatenate([o[key] for o in observations]) for key in observations[0]}
     critic = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
-    optimiser = torch.optim.Adam(critic, lr=cfg.learning_rate)
-    policy.set_training_mode(True)
-    losses: list[torch.Tensor] = []
-    for _ in range(cfg.critic_epochs):
-        losses = []
-        for index in torch.randperm(len(target), generator=generator).split(cfg.batch_size):
-            batch = {key: value[index].to(policy.device) for key, value in tensors.items()}
-            loss = F.mse_loss(policy.predict_values(batch).flatten(), target[index.to(policy.device)])
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            losses.append(loss.detach())
-    policy.set_training_mode(False)
-    return float(torch.stack(losses).mean())
+
+    def value(batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        return policy.predict_values(batch).flatten()
+
+    return _regress(policy, critic, value, stacked, returns.reshape(-1), cfg.critic_epochs, cfg, generator)

@@ -1,0 +1,12 @@
+# @package _global_
+# Table 3 row, our variant (README "Deviations": DAgger): the paper's policy, observation and direct action
+# (policy=transformer, env=kinematic), trained by imitation of the kinematic tracker (DAgger, the settings of
+# hybrid.rl.imitation.ImitationConfig) instead of by PPO; the same training sub-scenes and slots as PPO's.
+defaults:
+  - override /policy: transformer
+  - override /env: kinematic
+row_name: transformer_kin_dagger
+stage:
+  rows: [transformer_kin_dagger, spline, tracker]
+rl:
+  checkpoint_eval_every: 0  # no PPO training: nothing to checkpoint
