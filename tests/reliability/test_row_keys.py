@@ -10,9 +10,14 @@ from pathlib import Path
 
 import pytest
 
+from hybrid import imitation_rows
 from hybrid.core import hashing
+from hybrid.rl.imitation import ImitationConfig
 from hybrid.stages import ROW_MODULES, ROWS, SCORING_MODULES
-from tests.cli import TINY_RL, run_in_process
+from tests.cli import REPO, TINY_RL, run_in_process
+
+# the DAgger rows a shipped config can name: one per policy of conf/policy/ (a test's toy policy registers its own)
+SHIPPED_DAGGER_ROWS = {imitation_rows.dagger_row_name(path.stem) for path in (REPO / "conf" / "policy").glob("*.yaml")}
 
 
 def test_a_row_runs_no_project_code_outside_its_key(tmp_path: Path, sqlite_uri: str, monkeypatch: pytest.MonkeyPatch):
@@ -40,11 +45,18 @@ def test_a_row_runs_no_project_code_outside_its_key(tmp_path: Path, sqlite_uri: 
 
         return run_row
 
+    imitation_rows.register_rows()
     for kind, method in ROWS.items():
         monkeypatch.setitem(ROWS._entries, kind, traced(kind, method))
+    monkeypatch.setattr(
+        imitation_rows, "DAGGER_CONFIG", ImitationConfig(rounds=2, epochs=1, episodes=1, dagger_episodes=1)
+    )
     run_in_process(tmp_path / "hybrid", sqlite_uri, "stage=hybrid", "trainer.max_epochs=1", *TINY_RL)
     run_in_process(tmp_path / "rl", sqlite_uri, "stage=rl", "policy.action=residual", *TINY_RL)
-    assert set(called) == set(ROWS.names())
+    for row in sorted(SHIPPED_DAGGER_ROWS):
+        run_in_process(tmp_path / row, sqlite_uri, "stage=rl", f"row={row}", f"stage.rows=[{row}]", *TINY_RL)
+    toy_rows = {kind for kind in ROWS.names() if kind.endswith("_kin_dagger")} - SHIPPED_DAGGER_ROWS
+    assert set(called) == set(ROWS.names()) - toy_rows
     for kind, modules in called.items():
         keyed = set(hashing.import_closure(*SCORING_MODULES, *ROW_MODULES[kind])) | {"hybrid.stages"}
         keyed |= hashing.PRESENTATION_MODULES  # they shape the terminal only: no key hashes them
