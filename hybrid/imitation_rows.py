@@ -9,6 +9,7 @@ would key every row of the study anew, while one added here keys only its own ru
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -17,6 +18,7 @@ from pathlib import Path
 from hybrid.core.files import atomic_write, file_lock
 from hybrid.core.hashing import code_hash, config_hash
 from hybrid.core.validation import ConfigError
+from hybrid.rl.config import RLConfig
 from hybrid.rl.imitation import ImitationConfig, behaviour_clone, training_setup
 from hybrid.rl.policy import POLICIES
 from hybrid.rl.ppo import MODEL_FILE, save_atomically
@@ -25,16 +27,24 @@ from hybrid.stages import KEY_LENGTH, RL_ROW_MODULES, RL_TRAINING_LOG, ROWS, Sta
 from hybrid.tracking.runs import Run, run_name
 
 IMITATION_MODULES = ("hybrid.rl.imitation", "hybrid.rl.ppo", __name__)  # what a cloned policy is built by
-DAGGER_CONFIG = ImitationConfig()  # the measured setting (README "Measured for the next study"); in its key
+DAGGER_CONFIG = ImitationConfig()  # the measured fits (README "Measured for the next study"); in the key
 
 
 def dagger_output_dir(runner: StageRunner) -> Path:
     """Where the row's cloned policy lives: keyed by what cloning reads (the data, policy, env, reward, the RL
-    stage's pool and slots, the tracker it imitates, the seed, the DAgger settings and the code)."""
+    stage's pool, slots and budget, the tracker it imitates, the seed, the DAgger settings and the code)."""
     cfg = runner.cfg
     sections = (cfg.data, cfg.policy, cfg.env, cfg.reward, cfg.rl, cfg.tracker, cfg.seed, DAGGER_CONFIG)
     key = config_hash(*sections, code_hash(*IMITATION_MODULES))
     return runner.work_dir / "rl_dagger" / key[:KEY_LENGTH]
+
+
+def dagger_config(rl_cfg: RLConfig, horizon: int) -> ImitationConfig:
+    """`DAGGER_CONFIG` on PPO's budget: the tracker drives as many whole episodes of every slot as fit in
+    `rl.total_timesteps` agent-steps (at least one), and each DAgger round adds half as many, so a profile or
+    an override that shrinks PPO's training shrinks the clone's alike."""
+    episodes = max(1, rl_cfg.total_timesteps // (rl_cfg.num_envs * horizon))
+    return dataclasses.replace(DAGGER_CONFIG, episodes=episodes, dagger_episodes=max(1, episodes // 2))
 
 
 def dagger_row(policy: str) -> Callable[[StageRunner], None]:
@@ -104,7 +114,7 @@ def ensure_dagger_policy(runner: StageRunner, model: Path, run: Run) -> None:
         logged.append({"metrics": metrics, "step": int(entry["round"])})
         run.log_metrics(metrics, int(entry["round"]))
 
-    behaviour_clone(env, tracker, ppo.policy, DAGGER_CONFIG, cfg.seed, log_round=log_round)
+    behaviour_clone(env, tracker, ppo.policy, dagger_config(cfg.rl, env.horizon), cfg.seed, log_round=log_round)
     save_atomically(ppo, model)
     seconds = {"rl_train_seconds": time.perf_counter() - started}
     run.log_metrics(seconds)

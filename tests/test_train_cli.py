@@ -106,15 +106,8 @@ def test_dl_stage_trains_on_replicated_argoverse2(workspace, shared_data, tmp_pa
 
 
 def test_rl_table_sweep_logs_every_row_once_and_a_readable_recording(workspace):
-    # 8 env slots: the DAgger rows clone on 40 episodes of every slot (9,600 agent-steps; the profile's 16: 19,200)
-    sweep = (
-        "ablation=rl_table",
-        "seed=0",
-        *SMALL,
-        "rl.total_timesteps=1024",
-        "rl.untrained_eval_scenes=6",
-        "rl.num_envs=8",
-    )
+    # the DAgger rows clone on PPO's budget: 2 episodes of the smoke profile's 16 slots, then 1 a round
+    sweep = ("ablation=rl_table", "seed=0", *SMALL, "rl.total_timesteps=1024", "rl.untrained_eval_scenes=6")
     result = train(workspace, *sweep, multirun=True, timeout=900)
     client, found = runs(workspace, "rl_table", ablation="rl_table")
     names = sorted(r.info.run_name for r in found)

@@ -48,9 +48,7 @@ def test_a_row_runs_no_project_code_outside_its_key(tmp_path: Path, sqlite_uri: 
     imitation_rows.register_rows()
     for kind, method in ROWS.items():
         monkeypatch.setitem(ROWS._entries, kind, traced(kind, method))
-    monkeypatch.setattr(
-        imitation_rows, "DAGGER_CONFIG", ImitationConfig(rounds=2, epochs=1, episodes=1, dagger_episodes=1)
-    )
+    monkeypatch.setattr(imitation_rows, "DAGGER_CONFIG", ImitationConfig(rounds=2, epochs=1))
     run_in_process(tmp_path / "hybrid", sqlite_uri, "stage=hybrid", "trainer.max_epochs=1", *TINY_RL)
     run_in_process(tmp_path / "rl", sqlite_uri, "stage=rl", "policy.action=residual", *TINY_RL)
     for row in sorted(SHIPPED_DAGGER_ROWS):

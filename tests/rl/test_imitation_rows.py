@@ -1,3 +1,4 @@
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -6,7 +7,8 @@ from mlflow.tracking import MlflowClient
 from hybrid import imitation_rows
 from hybrid.core.hashing import import_closure, project_imports
 from hybrid.core.validation import ConfigError
-from hybrid.imitation_rows import register_rows
+from hybrid.imitation_rows import DAGGER_CONFIG, dagger_config, register_rows
+from hybrid.rl.config import RLConfig
 from hybrid.rl.imitation import ImitationConfig
 from hybrid.stages import ROW_MODULES, SCORING_MODULES
 from tests.cli import TINY_RL, child_runs, experiment_runs, run_in_process
@@ -26,12 +28,21 @@ def test_the_dagger_rows_key_only_their_own_runs():
     assert not set(IMITATION) & set(project_imports("hybrid.stages"))
 
 
+def test_the_clone_learns_on_ppos_budget_in_whole_episodes():
+    # the default profile: 80,000 agent-steps on 64 slots of 30 steps
+    default = dagger_config(RLConfig(total_timesteps=80_000, num_envs=64), horizon=30)
+    assert (default.episodes, default.dagger_episodes) == (41, 20)  # 78,720 agent-steps, then 38,400 a round
+    measured = {"episodes": DAGGER_CONFIG.episodes, "dagger_episodes": DAGGER_CONFIG.dagger_episodes}
+    assert dataclasses.replace(default, **measured) == DAGGER_CONFIG  # the fits are the measured ones
+    tiny = dagger_config(RLConfig(total_timesteps=64, num_envs=8), horizon=30)  # under one episode: one
+    assert (tiny.episodes, tiny.dagger_episodes) == (1, 1)
+
+
 @pytest.fixture()
 def store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
-    """A fresh store, and DAgger at a test's scale: three fits of one epoch on one episode each."""
-    monkeypatch.setattr(
-        imitation_rows, "DAGGER_CONFIG", ImitationConfig(rounds=3, epochs=1, episodes=1, dagger_episodes=1)
-    )
+    """A fresh store, and DAgger at a test's scale: three fits of one epoch (on one episode each: TINY_RL's
+    budget is under one)."""
+    monkeypatch.setattr(imitation_rows, "DAGGER_CONFIG", ImitationConfig(rounds=3, epochs=1))
     return f"sqlite:///{tmp_path / 'mlflow.db'}"
 
 
