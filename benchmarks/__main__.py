@@ -113,6 +113,7 @@ def markdown(results: dict) -> str:
     ]
     for name, value, target, met in targets(results):
         lines.append(f"| {name} | {value:.3g} | {target} | {'yes' if met else '**no**'} |")
+    lines += levers_markdown(results)
     if "eval" in results:
         lines += eval_markdown(results["eval"])
     if "scaling" in results:
@@ -125,6 +126,38 @@ def markdown(results: dict) -> str:
         lines += av2_markdown(results["av2"])
     lines += ["", "## All figures", "", "```json", json.dumps(results, indent=2), "```", ""]
     return "\n".join(lines)
+
+
+def levers_markdown(results: dict) -> list[str]:
+    """The training levers measured beside each default configuration but not adopted by it."""
+    training = results.get("dl", {}).get("training", {})
+    compiled = results.get("rl", {}).get("ppo_compiled_update", {})
+    lines = []
+    if "bf16_over_default" in training:
+        lines.append(f"| DL training epoch | bf16 autocast | {training['bf16_over_default']:.2f}× | |")
+    if "compiled_over_default" in training:
+        lines.append(
+            f"| DL training epoch | `torch.compile(dynamic=True)` of the model | "
+            f"{training['compiled_over_default']:.2f}× | {training['compile_warmup_seconds']:.0f} s |"
+        )
+    if compiled:
+        lines.append(
+            f"| PPO end to end, warm | `torch.compile` of the update's forward | "
+            f"{compiled['compiled_over_default']:.2f}× | {compiled['compile_warmup_seconds']:.0f} s |"
+        )
+    if not lines:
+        return []
+    return [
+        "",
+        "## Levers measured beside the defaults",
+        "",
+        "Each over the default configuration it modifies, in the same process, runs alternated; the defaults do not "
+        "use them. The one-off cost is the warm-up that compiles (compilation and the first runs), timed apart.",
+        "",
+        "| stage | lever | over the default | one-off cost |",
+        "|---|---|---|---|",
+        *lines,
+    ]
 
 
 def eval_markdown(evaluation: dict) -> list[str]:

@@ -4,7 +4,9 @@ Figures (2 CPU threads, batch 32 scenes, median of >= 5 repeats after warm-up):
 - `speedup_vs_eager_fp32`: scenes/s of a training epoch (DataLoader + forward + backward + AdamW) with the
   default profile's trainer settings over the same epoch in eager fp32 with every scene featurised at every
   step (the trainer before the graph cache), same scenes, same batches, epochs interleaved; beside them the
-  default settings under bf16 autocast (`trainer.precision=bf16-mixed`), `bf16_over_default`;
+  default settings under bf16 autocast (`trainer.precision=bf16-mixed`), `bf16_over_default`, and (not in
+  `--quick`: compiling takes minutes) the default settings with the model under `torch.compile(dynamic=True)`,
+  `compiled_over_default`, its one-off compilation timed apart;
 - featurisation: serial, and through `make_loader` with 2 workers;
 - the default model: training (forward + backward + AdamW step) and inference scenes/s;
 - the naive reference of the same size: every agent attends to all agents and lane segments of its
@@ -144,19 +146,22 @@ def default_profile() -> tuple[ModelConfig, TrainerConfig, int]:
     return cfg.model, cfg.trainer, cfg.data.num_workers
 
 
-def training_speedup(scenes: list, repeats: int) -> dict[str, float]:
+def training_speedup(scenes: list, repeats: int, compiled: bool) -> dict[str, float]:
     """Training-epoch throughput of the default trainer settings vs eager fp32 featurised per step.
 
     Both train the same initial model on the same batches (same loader seed); their epochs alternate, so
-    the machine's load drifts over both alike. The one-off featurisation of the graph cache is timed apart.
+    the machine's load drifts over both alike. The one-off featurisation of the graph cache is timed apart,
+    and so is the compilation of `compiled` (two warm-up epochs: batch shapes vary, and the first epoch's
+    guards may recompile once with symbolic sizes).
     """
     model_cfg, trainer_cfg, workers = default_profile()
     eager = dataclasses.replace(trainer_cfg, cache_graphs=False, precision="32-true")
     initial = HeteroGraphTransformer(model_cfg).state_dict()
     variants: dict[str, Callable[[], object]] = {}
-    cache_seconds = 0.0
+    cache_seconds = compile_seconds = 0.0
     bf16_mixed = dataclasses.replace(trainer_cfg, precision="bf16-mixed")
-    for name, trainer in (("eager_fp32", eager), ("default", trainer_cfg), ("default_bf16", bf16_mixed)):
+    runs = [("eager_fp32", eager), ("default", trainer_cfg), ("default_bf16", bf16_mixed)]
+    for name, trainer in runs + ([("default_compiled", trainer_cfg)] if compiled else []):
         model = HeteroGraphTransformer(model_cfg)
         model.load_state_dict(initial)
         model.train()
@@ -180,11 +185,12 @@ def training_speedup(scenes: list, repeats: int) -> dict[str, float]:
         if name == "default" and trainer.cache_graphs:
             cache_seconds = time.perf_counter() - started
         bf16 = trainer.precision.startswith("bf16")
+        forward = torch.compile(model, dynamic=True) if name == "default_compiled" else model
 
-        def epoch(model=model, optimizer=optimizer, loader=loader, bf16=bf16, trainer=trainer) -> None:
+        def epoch(forward=forward, optimizer=optimizer, loader=loader, bf16=bf16, trainer=trainer) -> None:
             for batch in loader:
                 with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                    output = model(batch)
+                    output = forward(batch)
                     loss = trajectory_loss(
                         output, batch.future, batch.future_valid, trainer.winner_criterion, trainer.mode_target
                     )["loss"]
@@ -192,7 +198,11 @@ def training_speedup(scenes: list, repeats: int) -> dict[str, float]:
                 loss.backward()
                 optimizer.step()
 
+        started = time.perf_counter()
         epoch()  # warm-up: starts the workers, allocator and kernels
+        if name == "default_compiled":
+            epoch()
+            compile_seconds = time.perf_counter() - started
         variants[name] = epoch
     seconds: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(repeats):
@@ -201,6 +211,13 @@ def training_speedup(scenes: list, repeats: int) -> dict[str, float]:
             epoch()
             seconds[name].append(time.perf_counter() - start)
     rate = {name: len(scenes) / statistics.median(times) for name, times in seconds.items()}
+    compiled_rates = {}
+    if compiled:
+        compiled_rates = {
+            "default_compiled_scenes_per_s": rate["default_compiled"],
+            "compiled_over_default": rate["default_compiled"] / rate["default"],
+            "compile_warmup_seconds": compile_seconds,
+        }
     return {
         "scenes": len(scenes),
         "batch_size": trainer_cfg.batch_size,
@@ -213,6 +230,7 @@ def training_speedup(scenes: list, repeats: int) -> dict[str, float]:
         "speedup_vs_eager_fp32": rate["default"] / rate["eager_fp32"],
         "default_bf16_scenes_per_s": rate["default_bf16"],
         "bf16_over_default": rate["default_bf16"] / rate["default"],
+        **compiled_rates,
     }
 
 
@@ -253,7 +271,7 @@ def run(quick: bool = False) -> dict:
         paper = ModelConfig(num_temporal_layers=3, num_local_layers=1, num_global_layers=3)
         results["paper_profile"] = model_speed(HeteroGraphTransformer(paper), batch, repeats)
     results.update(loader_speed(scenes, repeats))
-    results["training"] = training_speedup(scenes[: (3 if quick else 6) * 16], max(repeats - 2, 3))
+    results["training"] = training_speedup(scenes[: (3 if quick else 6) * 16], max(repeats - 2, 3), not quick)
     results["speedup_vs_eager_fp32"] = results["training"]["speedup_vs_eager_fp32"]
     results["loader_over_training"] = results["loader_2_workers_scenes_per_s"] / results["model"]["train_scenes_per_s"]
     results["train_speedup_over_naive"] = (

@@ -7,6 +7,8 @@ is `ppo_speedup_vs_eager_fp32`; the runs alternate (reference, default, referenc
 a shared machine hits both alike, and each figure is the median over the repeats. Each lever is also
 measured alone against the same reference (`ppo_levers`), and the reference runs once more with the
 fused flash attention kernel that the math kernel replaces on CPU (`policy.cpu_attention_kernel=auto`).
+Outside `--quick`, `ppo_compiled_update` sets the default PPO beside itself with the update's forward under
+`torch.compile`, both warm (`compiled_update`).
 Both envs run the same vehicle model, observation and reward code on synthetic scenes; the per-agent env
 drives one agent per env (the other agents of its group replay a constant-velocity motion, so there is
 no sub-scene reward mixing) and is wrapped in SB3's DummyVecEnv, as a plain implementation would be.
@@ -272,6 +274,39 @@ def paired_ppo(
     }
 
 
+def compiled_update(
+    pool: EpisodePool, env_cfg: EnvConfig, rl_cfg: RLConfig, policy_cfg: PolicyConfig, repeats: int
+) -> dict[str, float]:
+    """The default PPO with its update's forward (`HybridPPO._evaluate`) under `torch.compile`, warm.
+
+    One model of each keeps learning, so the compilation (in the first `learn`, timed apart) is paid once,
+    as in a training run; the later `learn` calls alternate and give the steady-state rates.
+    """
+    models, warmup = {}, {}
+    for name in ("default", "compiled"):
+        model = make_model(_batched(pool, env_cfg, rl_cfg, rl_cfg.num_envs), policy_cfg, rl_cfg, 0)
+        if name == "compiled":
+            model._evaluate = torch.compile(model._evaluate)
+        started = time.perf_counter()
+        model.learn(rl_cfg.total_timesteps)
+        warmup[name] = time.perf_counter() - started
+        models[name] = model
+    seconds: dict[str, list[float]] = {name: [] for name in models}
+    for _ in range(repeats):
+        for name, model in models.items():
+            started = time.perf_counter()
+            model.learn(rl_cfg.total_timesteps, reset_num_timesteps=False)
+            seconds[name].append(time.perf_counter() - started)
+    rate = {name: rl_cfg.total_timesteps / statistics.median(times) for name, times in seconds.items()}
+    return {
+        "default_agent_steps_per_s": rate["default"],
+        "compiled_agent_steps_per_s": rate["compiled"],
+        "compiled_over_default": rate["compiled"] / rate["default"],
+        "compile_warmup_seconds": warmup["compiled"] - warmup["default"],
+        "repeats": repeats,
+    }
+
+
 def _every_segment(env: SubSceneVecEnv) -> None:
     """The reference: the collision term over every road-boundary segment of the slot's group."""
     env.near_boundary_start, env.near_boundary_end = env.boundary_start, env.boundary_end
@@ -358,6 +393,8 @@ def run(quick: bool = False) -> dict:
     fused_rl, fused_policy = reference[0], dataclasses.replace(reference[1], cpu_attention_kernel="auto")
     fused = ppo_split(_batched(pool, env_cfg, fused_rl, fused_rl.num_envs), fused_rl, 0, fused_policy)
     results["ppo_eager_fused_attention_kernel"] = fused
+    if not quick:  # compiling takes longer than the whole quick suite
+        results["ppo_compiled_update"] = compiled_update(pool, env_cfg, rl_cfg, policy_cfg, ppo_repeats)
     results["math_over_fused_attention_kernel"] = eager_rate / fused["agent_steps_per_s"]
     results["ppo_speedup_vs_per_agent"] = (
         results["ppo_batched"]["agent_steps_per_s"] / results["ppo_per_agent"]["agent_steps_per_s"]

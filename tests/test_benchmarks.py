@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.__main__ import SCALING_FIGURE, main, targets
+from benchmarks.__main__ import SCALING_FIGURE, levers_markdown, main, targets
 from benchmarks.bench_av2 import QUICK_COUNT
 from benchmarks.bench_rl import DT, PerAgentEnv
 from hybrid.rl.config import EnvConfig, RewardConfig, RLConfig
@@ -139,3 +139,13 @@ def test_a_table_computed_by_two_study_runs_spends_the_sum_of_their_spans(tmp_pa
     assert study["table_seconds"] == {"rl_table": pytest.approx(15 * 60)}
     assert study["table_commits"] == {"rl_table": ["new", "old"]}
     assert study["tables"]["rl_table"]["vanilla"]["training_seconds"] == pytest.approx(60.0)  # median of 120, 0
+
+
+def test_the_levers_beside_the_defaults_are_reported_with_their_one_off_cost():
+    assert levers_markdown({"quick": True}) == []
+    training = {"bf16_over_default": 0.6, "compiled_over_default": 1.46, "compile_warmup_seconds": 214.0}
+    compiled = {"compiled_over_default": 0.98, "compile_warmup_seconds": 19.0}
+    lines = levers_markdown({"dl": {"training": training}, "rl": {"ppo_compiled_update": compiled}})
+    assert "| DL training epoch | bf16 autocast | 0.60× | |" in lines
+    assert "| DL training epoch | `torch.compile(dynamic=True)` of the model | 1.46× | 214 s |" in lines
+    assert "| PPO end to end, warm | `torch.compile` of the update's forward | 0.98× | 19 s |" in lines
