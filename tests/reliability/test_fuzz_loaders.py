@@ -225,8 +225,14 @@ AV1_BYTE_MUTATIONS = ("truncated", "empty", "header_only", "garbage")
 
 
 def _av1_bytes(name: str, data: bytes, rng: np.random.Generator) -> bytes:
-    if name == "truncated":
-        return data[: int(rng.integers(0, max(len(data), 1)))]
+    if name == "truncated":  # inside a row: a cut at a row boundary leaves a well-formed file with fewer rows
+        cut = int(rng.integers(0, max(len(data), 1)))
+        row_start = data.rfind(b"\n", 0, cut) + 1
+        row_end = data.find(b"\n", row_start)
+        last_comma = data.rfind(b",", row_start, len(data) if row_end < 0 else row_end)
+        if last_comma > row_start:  # the cut row loses its last field at least
+            cut = int(rng.integers(row_start + 1, last_comma + 1))
+        return data[:cut]
     if name == "empty":
         return b""
     if name == "header_only":
