@@ -114,6 +114,8 @@ def markdown(results: dict) -> str:
     for name, value, target, met in targets(results):
         lines.append(f"| {name} | {value:.3g} | {target} | {'yes' if met else '**no**'} |")
     lines += levers_markdown(results)
+    if "forward_flop_shares" in results.get("dl", {}):  # a suite carried over from an older report lacks it
+        lines += dl_work_markdown(results["dl"])
     if "eval" in results:
         lines += eval_markdown(results["eval"])
     if "scaling" in results:
@@ -157,6 +159,31 @@ def levers_markdown(results: dict) -> list[str]:
         "| stage | lever | over the default | one-off cost |",
         "|---|---|---|---|",
         *lines,
+    ]
+
+
+def dl_work_markdown(dl: dict) -> list[str]:
+    """Where the DL forward's FLOPs are, and the speed-up an epoch's FLOPs allow at the matmul ceiling."""
+    training = dl["training"]
+    shares = sorted(dl["forward_flop_shares"].items(), key=lambda item: -item[1])
+    return [
+        "",
+        "## Where the DL training's work is",
+        "",
+        f"Forward FLOPs of the default model on one batch of {dl['batch_scenes']} scenes, by part "
+        "(`FlopCounterMode`; matmuls and attention, the work that compiling and fusing leave as it is):",
+        "",
+        "| part | share of forward FLOPs |",
+        "|---|---|",
+        *(f"| `{part}` | {share:.1%} |" for part, share in shares),
+        "",
+        f"A default training epoch ({training['scenes']} scenes, batch {training['batch_size']}) is "
+        f"{training['epoch_gflop']:.1f} GFLOP. Eager fp32 runs it at {training['eager_fp32_gflops_per_s']:.1f} "
+        f"GFLOP/s, against {training['matmul_fp32_gflops_per_s']:.1f} GFLOP/s for a 1024 × 1024 fp32 matmul "
+        f"measured beside it: at that ceiling the same FLOPs would run "
+        f"**{training['roofline_bound_over_eager']:.2f}×** as fast as eager fp32 (`roofline_bound_over_eager`). "
+        "No lever that keeps the model's FLOPs can exceed that, and the model's matmuls, far smaller than "
+        "1024 × 1024, run below the ceiling.",
     ]
 
 

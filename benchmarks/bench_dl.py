@@ -6,7 +6,9 @@ Figures (2 CPU threads, batch 32 scenes, median of >= 5 repeats after warm-up):
   step (the trainer before the graph cache), same scenes, same batches, epochs interleaved; beside them the
   default settings under bf16 autocast (`trainer.precision=bf16-mixed`), `bf16_over_default`, and (not in
   `--quick`: compiling takes minutes) the default settings with the model under `torch.compile(dynamic=True)`,
-  `compiled_over_default`, its one-off compilation timed apart;
+  `compiled_over_default`, its one-off compilation timed apart; and `roofline_bound_over_eager`, an epoch's
+  FLOPs at the fp32 matmul ceiling over eager fp32: the most that any lever keeping the model's FLOPs can buy;
+- `forward_flop_shares`: where the default model's forward FLOPs are (temporal, local, global, decoder);
 - featurisation: serial, and through `make_loader` with 2 workers;
 - the default model: training (forward + backward + AdamW step) and inference scenes/s;
 - the naive reference of the same size: every agent attends to all agents and lane segments of its
@@ -159,6 +161,7 @@ def training_speedup(scenes: list, repeats: int, compiled: bool) -> dict[str, fl
     initial = HeteroGraphTransformer(model_cfg).state_dict()
     variants: dict[str, Callable[[], object]] = {}
     cache_seconds = compile_seconds = 0.0
+    epoch_flops: dict[str, int] = {}
     bf16_mixed = dataclasses.replace(trainer_cfg, precision="bf16-mixed")
     runs = [("eager_fp32", eager), ("default", trainer_cfg), ("default_bf16", bf16_mixed)]
     for name, trainer in runs + ([("default_compiled", trainer_cfg)] if compiled else []):
@@ -199,7 +202,10 @@ def training_speedup(scenes: list, repeats: int, compiled: bool) -> dict[str, fl
                 optimizer.step()
 
         started = time.perf_counter()
-        epoch()  # warm-up: starts the workers, allocator and kernels
+        if name in ("eager_fp32", "default"):  # not under the compiler, which a dispatch mode would disturb
+            epoch_flops[name] = count_flops(epoch)  # the warm-up, not timed
+        else:
+            epoch()  # warm-up: starts the workers, allocator and kernels
         if name == "default_compiled":
             epoch()
             compile_seconds = time.perf_counter() - started
@@ -211,6 +217,8 @@ def training_speedup(scenes: list, repeats: int, compiled: bool) -> dict[str, fl
             epoch()
             seconds[name].append(time.perf_counter() - start)
     rate = {name: len(scenes) / statistics.median(times) for name, times in seconds.items()}
+    ceiling = matmul_gflops(repeats)
+    eager_gflops_per_s = epoch_flops["eager_fp32"] / statistics.median(seconds["eager_fp32"]) / 1e9
     compiled_rates = {}
     if compiled:
         compiled_rates = {
@@ -231,6 +239,24 @@ def training_speedup(scenes: list, repeats: int, compiled: bool) -> dict[str, fl
         "default_bf16_scenes_per_s": rate["default_bf16"],
         "bf16_over_default": rate["default_bf16"] / rate["default"],
         **compiled_rates,
+        "epoch_gflop": epoch_flops["default"] / 1e9,
+        "eager_fp32_gflops_per_s": eager_gflops_per_s,
+        "matmul_fp32_gflops_per_s": ceiling,
+        "roofline_bound_over_eager": ceiling / eager_gflops_per_s,
+    }
+
+
+def forward_flop_shares(model: HeteroGraphTransformer, batch: Batch) -> dict[str, float]:
+    """The share of one forward's FLOPs spent in each top-level part of the model (temporal, local, ...)."""
+    model.eval()
+    with torch.inference_mode(), FlopCounterMode(display=False, depth=2) as counter:
+        model(batch)
+    prefix = f"{type(model).__name__}."
+    total = counter.get_total_flops()
+    return {
+        name.removeprefix(prefix): sum(counts.values()) / total
+        for name, counts in counter.get_flop_counts().items()
+        if name.startswith(prefix) and "." not in name.removeprefix(prefix) and sum(counts.values())
     }
 
 
@@ -266,6 +292,7 @@ def run(quick: bool = False) -> dict:
         ),
     }
     results["model"] = model_speed(HeteroGraphTransformer(cfg), batch, repeats)
+    results["forward_flop_shares"] = forward_flop_shares(HeteroGraphTransformer(cfg), batch)
     results["naive_dense"] = model_speed(naive_reference(HeteroGraphTransformer(cfg)), dense_batch, repeats)
     if not quick:
         paper = ModelConfig(num_temporal_layers=3, num_local_layers=1, num_global_layers=3)

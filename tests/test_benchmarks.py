@@ -10,9 +10,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.__main__ import SCALING_FIGURE, levers_markdown, main, targets
+from benchmarks.__main__ import SCALING_FIGURE, dl_work_markdown, levers_markdown, main, targets
 from benchmarks.bench_av2 import QUICK_COUNT
+from benchmarks.bench_dl import forward_flop_shares
 from benchmarks.bench_rl import DT, PerAgentEnv
+from hybrid.data.config import SyntheticConfig
+from hybrid.data.features import collate, featurise
+from hybrid.data.synthetic.generate import generate_scenes
+from hybrid.dl.config import ModelConfig
+from hybrid.dl.model import HeteroGraphTransformer
 from hybrid.rl.config import EnvConfig, RewardConfig, RLConfig
 from hybrid.rl.env import SubSceneVecEnv
 from hybrid.rl.pool import build_pool
@@ -47,6 +53,7 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
         assert evaluation[piece]["fp32_scenes_per_s"] > 0 and evaluation[piece]["bf16_scenes_per_s"] > 0
     assert 0 < evaluation["policy_rollout"]["policy_share_fp32"] < 1 and "## Evaluation cost" in report
     assert results["dl"]["training"]["bf16_over_default"] > 0
+    assert results["dl"]["training"]["roofline_bound_over_eager"] > 0 and "## Where the DL training's work is" in report
     study = results["study"]  # the committed results/, read from the repository root
     assert study["found"] and "## The committed study by row" in report
     rows = [figures for table in study["tables"].values() for figures in table.values()]
@@ -149,3 +156,27 @@ def test_the_levers_beside_the_defaults_are_reported_with_their_one_off_cost():
     assert "| DL training epoch | bf16 autocast | 0.60× | |" in lines
     assert "| DL training epoch | `torch.compile(dynamic=True)` of the model | 1.46× | 214 s |" in lines
     assert "| PPO end to end, warm | `torch.compile` of the update's forward | 0.98× | 19 s |" in lines
+
+
+def test_the_forward_flop_shares_cover_every_part_that_multiplies_and_sum_to_one():
+    scenes = generate_scenes(SyntheticConfig(), num_observed=20, num_future=30, dt=0.1, seed=0, count=2)
+    shares = forward_flop_shares(
+        HeteroGraphTransformer(ModelConfig()), collate([(i, featurise(s)) for i, s in enumerate(scenes)])
+    )
+    assert {"temporal", "local", "global_interactor", "decoder"} <= set(shares)
+    assert sum(shares.values()) == pytest.approx(1.0) and all(share > 0 for share in shares.values())
+
+
+def test_the_dl_work_section_states_the_roofline_bound_of_an_epoch():
+    training = {
+        "scenes": 96,
+        "batch_size": 16,
+        "epoch_gflop": 53.8,
+        "eager_fp32_gflops_per_s": 16.4,
+        "matmul_fp32_gflops_per_s": 39.8,
+        "roofline_bound_over_eager": 39.8 / 16.4,
+    }
+    shares = {"temporal": 0.37, "local": 0.47, "global_interactor": 0.11, "decoder": 0.05}
+    lines = dl_work_markdown({"batch_scenes": 32, "forward_flop_shares": shares, "training": training})
+    assert lines.index("| `local` | 47.0% |") < lines.index("| `temporal` | 37.0% |")  # largest first
+    assert "**2.43×** as fast as eager fp32" in lines[-1] and "53.8 GFLOP" in lines[-1]
