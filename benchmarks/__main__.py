@@ -114,8 +114,7 @@ def markdown(results: dict) -> str:
     for name, value, target, met in targets(results):
         lines.append(f"| {name} | {value:.3g} | {target} | {'yes' if met else '**no**'} |")
     lines += levers_markdown(results)
-    if "forward_flop_shares" in results.get("dl", {}):  # a suite carried over from an older report lacks it
-        lines += dl_work_markdown(results["dl"])
+    lines += work_markdown(results)
     if "eval" in results:
         lines += eval_markdown(results["eval"])
     if "scaling" in results:
@@ -162,29 +161,47 @@ def levers_markdown(results: dict) -> list[str]:
     ]
 
 
-def dl_work_markdown(dl: dict) -> list[str]:
-    """Where the DL forward's FLOPs are, and the speed-up an epoch's FLOPs allow at the matmul ceiling."""
-    training = dl["training"]
-    shares = sorted(dl["forward_flop_shares"].items(), key=lambda item: -item[1])
-    return [
+def work_markdown(results: dict) -> list[str]:
+    """Where the DL forward's FLOPs are, and the speed-up each stage's FLOPs allow at the matmul ceiling."""
+    dl, ppo = results.get("dl", {}), results.get("rl", {}).get("ppo_roofline")
+    if "forward_flop_shares" not in dl and ppo is None:  # suites carried over from an older report lack them
+        return []
+    lines = [
         "",
-        "## Where the DL training's work is",
+        "## The FLOP ceiling of the speed targets",
         "",
-        f"Forward FLOPs of the default model on one batch of {dl['batch_scenes']} scenes, by part "
-        "(`FlopCounterMode`; matmuls and attention, the work that compiling and fusing leave as it is):",
+        "Each stage's FLOPs (`FlopCounterMode`: matmuls and attention, the work that compiling and fusing leave as "
+        "it is) against a 1024 × 1024 fp32 matmul measured beside them. At that ceiling the same FLOPs would run "
+        "the bound's times as fast as eager fp32: no lever that keeps them can exceed it, and the models' "
+        "matmuls, far smaller, run below the ceiling.",
         "",
-        "| part | share of forward FLOPs |",
-        "|---|---|",
-        *(f"| `{part}` | {share:.1%} |" for part, share in shares),
-        "",
-        f"A default training epoch ({training['scenes']} scenes, batch {training['batch_size']}) is "
-        f"{training['epoch_gflop']:.1f} GFLOP. Eager fp32 runs it at {training['eager_fp32_gflops_per_s']:.1f} "
-        f"GFLOP/s, against {training['matmul_fp32_gflops_per_s']:.1f} GFLOP/s for a 1024 × 1024 fp32 matmul "
-        f"measured beside it: at that ceiling the same FLOPs would run "
-        f"**{training['roofline_bound_over_eager']:.2f}×** as fast as eager fp32 (`roofline_bound_over_eager`). "
-        "No lever that keeps the model's FLOPs can exceed that, and the model's matmuls, far smaller than "
-        "1024 × 1024, run below the ceiling.",
+        "| stage | GFLOP | eager fp32 GFLOP/s | matmul ceiling GFLOP/s | bound over eager fp32 |",
+        "|---|---|---|---|---|",
     ]
+    if "forward_flop_shares" in dl:
+        training = dl["training"]
+        lines.append(
+            f"| DL training epoch ({training['scenes']} scenes, batch {training['batch_size']}) | "
+            f"{training['epoch_gflop']:.1f} | {training['eager_fp32_gflops_per_s']:.1f} | "
+            f"{training['matmul_fp32_gflops_per_s']:.1f} | {training['roofline_bound_over_eager']:.2f}× |"
+        )
+    if ppo is not None:
+        lines.append(
+            f"| PPO `learn`, end to end ({results['rl']['ppo_config']['total_timesteps']} agent-steps) | "
+            f"{ppo['learn_gflop']:.1f} | {ppo['eager_fp32_gflops_per_s']:.1f} | "
+            f"{ppo['matmul_fp32_gflops_per_s']:.1f} | {ppo['bound_over_eager']:.2f}× |"
+        )
+    if "forward_flop_shares" in dl:
+        shares = sorted(dl["forward_flop_shares"].items(), key=lambda item: -item[1])
+        lines += [
+            "",
+            f"The DL forward's FLOPs on one batch of {dl['batch_scenes']} scenes, by part of the model:",
+            "",
+            "| part | share of forward FLOPs |",
+            "|---|---|",
+            *(f"| `{part}` | {share:.1%} |" for part, share in shares),
+        ]
+    return lines
 
 
 def eval_markdown(evaluation: dict) -> list[str]:

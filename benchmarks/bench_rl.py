@@ -8,7 +8,9 @@ a shared machine hits both alike, and each figure is the median over the repeats
 measured alone against the same reference (`ppo_levers`), and the reference runs once more with the
 fused flash attention kernel that the math kernel replaces on CPU (`policy.cpu_attention_kernel=auto`).
 Outside `--quick`, `ppo_compiled_update` sets the default PPO beside itself with the update's forward under
-`torch.compile`, both warm (`compiled_update`).
+`torch.compile`, both warm (`compiled_update`). `ppo_roofline` counts the FLOPs of one eager fp32 `learn` on a
+run of its own: at the fp32 matmul ceiling they would take `bound_over_eager` times less than eager fp32's wall
+time, the most that any lever keeping those FLOPs can buy.
 Both envs run the same vehicle model, observation and reward code on synthetic scenes; the per-agent env
 drives one agent per env (the other agents of its group replay a constant-velocity motion, so there is
 no sub-scene reward mixing) and is wrapped in SB3's DummyVecEnv, as a plain implementation would be.
@@ -34,6 +36,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
+from benchmarks.bench_dl import count_flops, matmul_gflops
 from hybrid.config import Config
 from hybrid.data.config import SyntheticConfig
 from hybrid.data.synthetic.generate import generate_scenes
@@ -307,6 +310,22 @@ def compiled_update(
     }
 
 
+def roofline(
+    pool: EpisodePool, env_cfg: EnvConfig, rl_cfg: RLConfig, policy_cfg: PolicyConfig, agent_steps_per_s: float
+) -> dict[str, float]:
+    """The FLOPs of one `learn` of this configuration against its measured rate and the fp32 matmul ceiling."""
+    model = make_model(_batched(pool, env_cfg, rl_cfg, rl_cfg.num_envs), policy_cfg, rl_cfg, 0)
+    flops = count_flops(lambda: model.learn(rl_cfg.total_timesteps))
+    achieved = flops * agent_steps_per_s / rl_cfg.total_timesteps / 1e9
+    ceiling = matmul_gflops(5)
+    return {
+        "learn_gflop": flops / 1e9,
+        "eager_fp32_gflops_per_s": achieved,
+        "matmul_fp32_gflops_per_s": ceiling,
+        "bound_over_eager": ceiling / achieved,
+    }
+
+
 def _every_segment(env: SubSceneVecEnv) -> None:
     """The reference: the collision term over every road-boundary segment of the slot's group."""
     env.near_boundary_start, env.near_boundary_end = env.boundary_start, env.boundary_end
@@ -374,6 +393,7 @@ def run(quick: bool = False) -> dict:
     results["ppo_eager_fp32"], results["ppo_batched"] = paired.pop("eager_fp32"), paired.pop("batched")
     eager_rate = results["ppo_eager_fp32"]["agent_steps_per_s"]
     results["ppo_speedup_vs_eager_fp32"] = results["ppo_batched"]["agent_steps_per_s"] / eager_rate
+    results["ppo_roofline"] = roofline(pool, env_cfg, *reference, eager_rate)
     results["ppo_speedup_vs_eager_fp32_cpu_time"] = (
         results["ppo_batched"]["agent_steps_per_cpu_s"] / results["ppo_eager_fp32"]["agent_steps_per_cpu_s"]
     )

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.__main__ import SCALING_FIGURE, dl_work_markdown, levers_markdown, main, targets
+from benchmarks.__main__ import SCALING_FIGURE, levers_markdown, main, targets, work_markdown
 from benchmarks.bench_av2 import QUICK_COUNT
 from benchmarks.bench_dl import forward_flop_shares
 from benchmarks.bench_rl import DT, PerAgentEnv
@@ -53,7 +53,9 @@ def test_quick_mode_reports_every_target_and_the_scaling_curves(tmp_path, monkey
         assert evaluation[piece]["fp32_scenes_per_s"] > 0 and evaluation[piece]["bf16_scenes_per_s"] > 0
     assert 0 < evaluation["policy_rollout"]["policy_share_fp32"] < 1 and "## Evaluation cost" in report
     assert results["dl"]["training"]["bf16_over_default"] > 0
-    assert results["dl"]["training"]["roofline_bound_over_eager"] > 0 and "## Where the DL training's work is" in report
+    assert results["dl"]["training"]["roofline_bound_over_eager"] > 0
+    assert results["rl"]["ppo_roofline"]["bound_over_eager"] > 0
+    assert "## The FLOP ceiling of the speed targets" in report
     study = results["study"]  # the committed results/, read from the repository root
     assert study["found"] and "## The committed study by row" in report
     rows = [figures for table in study["tables"].values() for figures in table.values()]
@@ -167,7 +169,8 @@ def test_the_forward_flop_shares_cover_every_part_that_multiplies_and_sum_to_one
     assert sum(shares.values()) == pytest.approx(1.0) and all(share > 0 for share in shares.values())
 
 
-def test_the_dl_work_section_states_the_roofline_bound_of_an_epoch():
+def test_the_flop_ceiling_section_bounds_both_speed_targets():
+    assert work_markdown({"quick": True}) == []
     training = {
         "scenes": 96,
         "batch_size": 16,
@@ -177,6 +180,14 @@ def test_the_dl_work_section_states_the_roofline_bound_of_an_epoch():
         "roofline_bound_over_eager": 39.8 / 16.4,
     }
     shares = {"temporal": 0.37, "local": 0.47, "global_interactor": 0.11, "decoder": 0.05}
-    lines = dl_work_markdown({"batch_scenes": 32, "forward_flop_shares": shares, "training": training})
+    ppo = {"learn_gflop": 412.0, "eager_fp32_gflops_per_s": 8.0, "matmul_fp32_gflops_per_s": 40.0}
+    ppo["bound_over_eager"] = 5.0
+    lines = work_markdown(
+        {
+            "dl": {"batch_scenes": 32, "forward_flop_shares": shares, "training": training},
+            "rl": {"ppo_roofline": ppo, "ppo_config": {"total_timesteps": 16384}},
+        }
+    )
+    assert "| DL training epoch (96 scenes, batch 16) | 53.8 | 16.4 | 39.8 | 2.43× |" in lines
+    assert "| PPO `learn`, end to end (16384 agent-steps) | 412.0 | 8.0 | 40.0 | 5.00× |" in lines
     assert lines.index("| `local` | 47.0% |") < lines.index("| `temporal` | 37.0% |")  # largest first
-    assert "**2.43×** as fast as eager fp32" in lines[-1] and "53.8 GFLOP" in lines[-1]
