@@ -10,10 +10,10 @@ from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
 
+from hybrid import ensemble_rows, imitation_rows
 from hybrid.config import Config, register_configs, to_config
 from hybrid.core.console import quiet_console
 from hybrid.core.errors import exit_on_user_error
-from hybrid.imitation_rows import register_rows
 from hybrid.runtime import configure_threads
 from hybrid.stages import Results, check_rows, dl_output_dir, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
@@ -90,7 +90,8 @@ def make_tracker(config: Config, uri: str) -> Tracker:
 @exit_on_user_error("hybrid.train")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
-    register_rows()
+    imitation_rows.register_rows()
+    ensemble_rows.register_rows()
     check_rows(config)
     quiet_console()
     configure_threads(config.num_threads)  # the one place the process's thread count is set

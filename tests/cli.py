@@ -17,8 +17,8 @@ from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 
+from hybrid import ensemble_rows, imitation_rows
 from hybrid.config import register_configs, to_config
-from hybrid.imitation_rows import register_rows
 from hybrid.stages import Results, run_stage
 from hybrid.tracking.callbacks import PARENT_RUN_ENV
 from hybrid.tracking.runs import Tracker
@@ -120,7 +120,8 @@ def run_in_process(workspace: Path, store: str, *overrides: str) -> Results:
     with initialize_config_dir(version_base="1.3", config_dir=str(REPO / "conf")):
         cfg = compose("config", overrides=[*TINY, *paths, "tracking.skip_finished=false", *overrides])
     config = to_config(cfg)
-    register_rows()
+    imitation_rows.register_rows()
+    ensemble_rows.register_rows()
     tracker = Tracker(store, config.tracking.experiment, None, "in_process", {})
     try:
         return run_stage(config, OmegaConf.to_yaml(cfg), tracker)

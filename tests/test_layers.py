@@ -22,6 +22,7 @@ ROOMS = {
     "hybrid.stages": (5, "stages"),
     "hybrid.config": (5, "stages"),  # the root config gathers every room's config section
     "hybrid.imitation_rows": (5, "stages"),  # rows registered with hybrid.stages from their own module
+    "hybrid.ensemble_rows": (5, "stages"),
     # the entry points compose the root config, so they stand above everything, wherever their file lies
     "hybrid.train": (6, "entry"),
     "hybrid.report": (6, "entry"),

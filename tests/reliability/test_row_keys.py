@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from hybrid import imitation_rows
+from hybrid import ensemble_rows, imitation_rows
 from hybrid.core import hashing
 from hybrid.rl.imitation import ImitationConfig
 from hybrid.stages import ROW_MODULES, ROWS, SCORING_MODULES
@@ -46,11 +46,13 @@ def test_a_row_runs_no_project_code_outside_its_key(tmp_path: Path, sqlite_uri: 
         return run_row
 
     imitation_rows.register_rows()
+    ensemble_rows.register_rows()
     for kind, method in ROWS.items():
         monkeypatch.setitem(ROWS._entries, kind, traced(kind, method))
     monkeypatch.setattr(imitation_rows, "DAGGER_CONFIG", ImitationConfig(rounds=2, epochs=1))
     run_in_process(tmp_path / "hybrid", sqlite_uri, "stage=hybrid", "trainer.max_epochs=1", *TINY_RL)
     run_in_process(tmp_path / "rl", sqlite_uri, "stage=rl", "policy.action=residual", *TINY_RL)
+    run_in_process(tmp_path / "ensemble", sqlite_uri, f"row={ensemble_rows.ROW}", "trainer.max_epochs=1")
     for row in sorted(SHIPPED_DAGGER_ROWS):
         run_in_process(tmp_path / row, sqlite_uri, "stage=rl", f"row={row}", f"stage.rows=[{row}]", *TINY_RL)
     toy_rows = {kind for kind in ROWS.names() if kind.endswith("_kin_dagger")} - SHIPPED_DAGGER_ROWS
