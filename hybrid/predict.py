@@ -3,10 +3,10 @@
     python -m hybrid.predict row=cv data=av1 data.root=DIR predict.output=FILE.h5
 
 predicts the `test` (AV1: `test_obs`) folder when DIR has split folders, otherwise every sequence
-or scenario under DIR. The rows `dl` and `hybrid` predict with a trained stage: the one this
-config's hash finds in `work_dir` (as `hybrid.train` caches it), or the artifacts of the MLflow run
-`predict.run_id`. The file is written atomically, then logged with a manifest of what it holds to a
-`predict` run.
+or scenario under DIR. The rows `dl`, `dl_ensemble` and `hybrid` predict with trained stages: the
+ones this config's hash finds in `work_dir` (as `hybrid.train` caches them), or the artifacts of the
+MLflow run `predict.run_id`. The file is written atomically, then logged with a manifest of what it
+holds to a `predict` run.
 """
 
 from __future__ import annotations
@@ -30,7 +30,9 @@ from hybrid.core.registry import Registry
 from hybrid.core.validation import ConfigError
 from hybrid.data.scene import Scene
 from hybrid.data.sources import load_prediction_scenes
+from hybrid.dl.ensemble import DLEnsemble
 from hybrid.dl.predictor import DLPredictor
+from hybrid.ensemble_rows import member_seeds
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
 from hybrid.eval.submission import check_leaderboard, write_leaderboard_file
 from hybrid.rl.rollout import RLPredictor
@@ -41,8 +43,7 @@ from hybrid.tracking.runs import Tracker, run_name, tracking_uri
 
 register_configs()
 
-DL_ARTIFACT = "dl/best.ckpt"  # where StageRunner logs the trained stages
-RL_ARTIFACT = "rl/policy.zip"
+CONFIG_ARTIFACT = "config.yaml"  # what every row run logs beside its trained stages
 
 
 class MissingTrainedStage(UserError, FileNotFoundError):
@@ -59,13 +60,14 @@ class TrainedStage:
     dl: DLPredictor
     rl: RLPredictor | None  # the hybrid row's policy
     origin: dict[str, str]  # for the manifest: the source run, or the stage directories (config hashes)
+    dl_members: tuple[DLPredictor, ...] = ()  # the dl_ensemble row's DL stages at its other seeds
 
 
 @dataclasses.dataclass(frozen=True)
 class PredictorRow:
     """How a row predicts a test set: the trained stages it reads and the call that predicts with them.
 
-    :param stages: the trained stages it needs, from "dl" and "rl" (none for a heuristic)
+    :param stages: the trained stages it needs, from "dl", "dl_members" and "rl" (none for a heuristic)
     :param predict: (config, trained stages or None, scenes) -> the K futures of every agent
     """
 
@@ -82,20 +84,28 @@ PREDICTOR_ROWS.register("lane_follow")(
     PredictorRow((), lambda config, _, scenes: LaneFollowingPredictor(config.model.num_modes).predict(scenes))
 )
 PREDICTOR_ROWS.register("dl")(PredictorRow(("dl",), lambda _, stage, scenes: stage.dl.predict(scenes)))
+PREDICTOR_ROWS.register("dl_ensemble")(
+    PredictorRow(
+        ("dl", "dl_members"), lambda _, stage, scenes: DLEnsemble([stage.dl, *stage.dl_members]).predict(scenes)
+    )
+)
 PREDICTOR_ROWS.register("hybrid")(
     PredictorRow(("dl", "rl"), lambda _, stage, scenes: stage.rl.predict(scenes, stage.dl.key_positions(scenes)[0]))
 )
 
 
-def predictor_row(config: Config) -> str:
-    """The one row to predict with: `row=<row>` selects a stage holding just that row."""
+def predictor_row(config: Config, selected: str | None = None) -> str:
+    """The one row to predict with: the `row=<row>` the command selected (its yaml may score reference rows
+    beside it, as `row=dl_ensemble` does `dl` and `cv`), else the single row of `stage.rows`."""
     rows = config.stage.rows
-    if len(rows) != 1 or rows[0] not in PREDICTOR_ROWS.names():
-        raise ConfigError(
-            f"config key 'stage.rows' = {rows}: hybrid.predict predicts with one row; "
-            f"pass row={'|'.join(PREDICTOR_ROWS.names())}"
-        )
-    return rows[0]
+    if selected in rows and selected in PREDICTOR_ROWS.names():
+        return selected
+    if len(rows) == 1 and rows[0] in PREDICTOR_ROWS.names():
+        return rows[0]
+    raise ConfigError(
+        f"config key 'stage.rows' = {rows}: hybrid.predict predicts with one row; "
+        f"pass row={'|'.join(PREDICTOR_ROWS.names())}"
+    )
 
 
 def train_command(task_overrides: list[str]) -> str:
@@ -104,48 +114,83 @@ def train_command(task_overrides: list[str]) -> str:
     return shlex.join(["python", "-m", "hybrid.train", *kept])
 
 
+@dataclasses.dataclass(frozen=True)
+class StageFile:
+    """One trained stage a row reads: where `hybrid.train` keeps it for a config, and where a row run logs it."""
+
+    label: str  # for messages: "DL", "DL (seed 100)", "RL"
+    local: Path
+    artifact: str
+
+
+def stage_files(config: Config, row: str) -> dict[str, StageFile]:
+    """The trained stages `row` reads under `config`, by manifest key (`dl_stage`, `dl_stage_seed<N>`, `rl_stage`)."""
+    stages = PREDICTOR_ROWS[row].stages
+    files = {}
+    if "dl" in stages:
+        files["dl_stage"] = StageFile("DL", dl_output_dir(config) / "best.ckpt", "dl/best.ckpt")
+    if "dl_members" in stages:  # as hybrid.ensemble_rows trains and logs them
+        for seed in member_seeds(config.seed)[1:]:
+            local = dl_output_dir(dataclasses.replace(config, seed=seed)) / "best.ckpt"
+            files[f"dl_stage_seed{seed}"] = StageFile(f"DL (seed {seed})", local, f"dl_seed{seed}/best.ckpt")
+    if "rl" in stages:
+        files["rl_stage"] = StageFile("RL", rl_output_dir(config) / "policy.zip", "rl/policy.zip")
+    return files
+
+
 def trained_stage(config: Config, row: str, command: str, tracker: Tracker) -> TrainedStage:
-    """The DL stage (and RL policy for `hybrid`): from `predict.run_id`, else the one of this config's hash."""
+    """The row's trained stages: from `predict.run_id`, else the ones of this config's hash."""
     if config.predict.run_id:
-        dl, rl, trained = _stage_of_run(config, row, tracker)
+        trained, paths = _stage_of_run(config, row, tracker)
         origin = {"source_run_id": config.predict.run_id}
     else:
-        dl = dl_output_dir(config) / "best.ckpt"
-        rl = rl_output_dir(config) / "policy.zip" if "rl" in PREDICTOR_ROWS[row].stages else None
-        for stage, path in (("DL", dl), ("RL", rl)):
-            if path is not None and not path.exists():
+        trained, paths = config, {}
+        for key, stage in stage_files(config, row).items():
+            if not stage.local.exists():
                 raise MissingTrainedStage(
-                    f"row {row}: no trained {stage} stage for this config at {path} (work_dir={config.work_dir!r}, "
-                    f"keyed by the config hash). Train it with `{command}`, or pass predict.run_id=<MLflow run id> "
-                    "of a run that trained it"
+                    f"row {row}: no trained {stage.label} stage for this config at {stage.local} "
+                    f"(work_dir={config.work_dir!r}, keyed by the config hash). Train it with `{command}`, or pass "
+                    "predict.run_id=<MLflow run id> of a run that trained it"
                 )
-        trained = config
-        origin = {"dl_stage": str(dl.parent)} | ({"rl_stage": str(rl.parent)} if rl else {})
+            paths[key] = stage.local
+        origin = {key: str(path.parent) for key, path in paths.items()}
     policy = None
-    if rl is not None:
+    if "rl_stage" in paths:
         policy = RLPredictor(
-            rl, trained.policy, trained.env, trained.reward, trained.rl, seed=trained.seed, tracker_cfg=trained.tracker
+            paths["rl_stage"],
+            trained.policy,
+            trained.env,
+            trained.reward,
+            trained.rl,
+            seed=trained.seed,
+            tracker_cfg=trained.tracker,
         )
-    return TrainedStage(DLPredictor.from_checkpoint(dl), policy, origin)
+    members = tuple(DLPredictor.from_checkpoint(path) for key, path in paths.items() if key.startswith("dl_stage_"))
+    return TrainedStage(DLPredictor.from_checkpoint(paths["dl_stage"]), policy, origin, members)
 
 
-def _stage_of_run(config: Config, row: str, tracker: Tracker) -> tuple[Path, Path | None, Config]:
-    """Download the run's trained stages, and the config it logged (the RL stage's env and reward)."""
+def _stage_of_run(config: Config, row: str, tracker: Tracker) -> tuple[Config, dict[str, Path]]:
+    """The config the run logged (its seed names the ensemble's members, the RL stage's env and reward), and
+    its trained stages, downloaded."""
     run_id = config.predict.run_id
     destination = Path(config.work_dir) / "predict" / run_id
-    destination.mkdir(parents=True, exist_ok=True)
-    wanted = [DL_ARTIFACT, "config.yaml"] + ([RL_ARTIFACT] if "rl" in PREDICTOR_ROWS[row].stages else [])
-    local = {}
-    for artifact in wanted:
+
+    def download(artifact: str, folder: str, files: dict[str, StageFile]) -> Path:
+        """Into a folder of its own: MLflow writes `dl/best.ckpt` and `dl_seed100/best.ckpt` as `best.ckpt`."""
+        (destination / folder).mkdir(parents=True, exist_ok=True)
         try:
-            local[artifact] = Path(tracker.client.download_artifacts(run_id, artifact, str(destination)))
+            return Path(tracker.client.download_artifacts(run_id, artifact, str(destination / folder)))
         except (MlflowException, OSError) as error:
+            wanted = " and ".join(stage.artifact for stage in files.values())
             raise MissingTrainedStage(
                 f"config key 'predict.run_id' = {run_id!r}: no artifact {artifact} in that run at {tracker.uri} "
-                f"(row {row} predicts with {' and '.join(wanted[:1] + wanted[2:])}, logged by a {row} run): {error}"
+                f"(row {row} predicts with {wanted}, logged by a {row} run): {error}"
             ) from None
-    trained = to_config(OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(local["config.yaml"])))
-    return local[DL_ARTIFACT], local.get(RL_ARTIFACT), trained
+
+    logged = OmegaConf.load(download(CONFIG_ARTIFACT, "config", stage_files(config, row)))
+    trained = to_config(OmegaConf.merge(OmegaConf.structured(Config), logged))
+    files = stage_files(trained, row)
+    return trained, {key: download(stage.artifact, key, files) for key, stage in files.items()}
 
 
 def predict(config: Config, row: str, stage: TrainedStage | None, scenes: list[Scene]) -> Prediction:
@@ -161,9 +206,10 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def check_predict_config(config: Config) -> str:
-    """The row to predict with, once the config can give a valid leaderboard file (before any work)."""
-    row = predictor_row(config)
+def check_predict_config(config: Config, selected: str | None = None) -> str:
+    """The row to predict with (`selected`: the command's `row=`), once the config can give a valid leaderboard
+    file (before any work)."""
+    row = predictor_row(config, selected)
     data = config.data
     check_leaderboard(data.name, config.predict.output, config.model.num_modes, data.num_future, "model.num_modes")
     return row
@@ -206,9 +252,9 @@ def run_predict(config: Config, row: str, config_yaml: str, task_overrides: list
 @exit_on_user_error("hybrid.predict")
 def main(cfg: DictConfig) -> None:
     config = to_config(cfg)  # bad values fail here, naming the key, before any work starts
-    row = check_predict_config(config)
-    configure_threads(config.num_threads)  # the one place the process's thread count is set
     hydra_cfg = HydraConfig.get()
+    row = check_predict_config(config, hydra_cfg.runtime.choices.get("row"))
+    configure_threads(config.num_threads)  # the one place the process's thread count is set
     tracker = Tracker(
         tracking_uri(config.tracking.uri),
         config.tracking.experiment,

@@ -71,7 +71,8 @@ def predict_in_process(workspace: Path, *overrides: str) -> dict:
     with initialize_config_dir(version_base="1.3", config_dir=str(REPO / "conf")):
         cfg = compose("config", overrides=_overrides(workspace, *overrides))
     config = to_config(cfg)
-    row = check_predict_config(config)
+    selected = next((o.split("=", 1)[1] for o in overrides if o.startswith("row=")), None)
+    row = check_predict_config(config, selected)
     tracker = Tracker(_uri(workspace), config.tracking.experiment, None, "predict-stage/seed0", {})
     try:
         return run_predict(config, row, OmegaConf.to_yaml(cfg), list(overrides), tracker)
@@ -154,3 +155,40 @@ def test_dl_row_predicts_with_the_trained_stage_by_config_hash_or_by_run_id(work
     np.testing.assert_allclose(_h5(by_run), _h5(by_hash), rtol=0, atol=1e-3)
     probabilities = _h5(by_hash)[:, 3].reshape(-1, 6, 30)[:, :, 0]
     assert np.allclose(probabilities.sum(axis=1), 1.0) and probabilities.std() > 0  # the model's, not uniform
+
+
+def test_dl_ensemble_row_predicts_with_every_member_by_config_hash_or_by_run_id(workspace: Path, av1_root: Path):
+    data = ["data=av1", f"data.root={av1_root}", *TINY, "trainer.max_epochs=1"]
+    single = run_train(workspace, _uri(workspace), *_overrides(workspace, "row=dl", *data)[2:])
+    assert single.returncode == 0, single.stderr[-4000:]
+    by_hash = workspace / "files" / "ensemble_hash.h5"
+    missing = predict_cli(workspace, "row=dl_ensemble", *data, f"predict.output={by_hash}")
+    assert missing.returncode == MissingTrainedStage.exit_code, missing.stderr[-3000:]
+    named = shlex.join(["python", "-m", "hybrid.train", *_overrides(workspace, "row=dl_ensemble", *data)])
+    assert "no trained DL (seed 100) stage" in missing.stderr and named in missing.stderr
+    assert not by_hash.exists()
+
+    trained = run_train(workspace, _uri(workspace), *_overrides(workspace, "row=dl_ensemble", *data)[2:])
+    assert trained.returncode == 0, trained.stderr[-4000:]
+    result = predict_cli(workspace, "row=dl_ensemble", *data, f"predict.output={by_hash}")
+    assert result.returncode == 0, result.stderr[-4000:]
+    _, manifest, _ = _predict_run(workspace, result.stdout.strip().rsplit(" ", 1)[-1])
+    assert manifest["row"] == "dl_ensemble" and sorted(manifest["trained_stage"]) == ["dl_stage", "dl_stage_seed100"]
+    single_file = workspace / "files" / "ensemble_member0.h5"
+    assert predict_cli(workspace, "row=dl", *data, f"predict.output={single_file}").returncode == 0
+    assert not np.allclose(_h5(by_hash), _h5(single_file))  # the fusion, not member 0 alone
+
+    runs = experiment_runs(_uri(workspace), "hybrid")
+    ensemble_run = next(r for r in runs if r.data.tags.get("row") == "dl_ensemble")
+    by_run = workspace / "files" / "ensemble_run.h5"
+    flat_test_obs = av1_root / "test_obs"  # another data.root: another config hash, so only the run id finds it
+    result = predict_cli(
+        workspace,
+        "row=dl_ensemble",
+        "data=av1",
+        f"data.root={flat_test_obs}",
+        f"predict.output={by_run}",
+        f"predict.run_id={ensemble_run.info.run_id}",
+    )
+    assert result.returncode == 0, result.stderr[-4000:]
+    np.testing.assert_allclose(_h5(by_run), _h5(by_hash), rtol=0, atol=1e-3)
