@@ -21,6 +21,7 @@ from pathlib import Path
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from mlflow.exceptions import MlflowException
+from mlflow.utils.mlflow_tags import MLFLOW_SOURCE_NAME
 from omegaconf import DictConfig, OmegaConf
 
 from hybrid.config import Config, register_configs, to_config
@@ -44,6 +45,7 @@ from hybrid.tracking.runs import Tracker, run_name, tracking_uri
 register_configs()
 
 CONFIG_ARTIFACT = "config.yaml"  # what every row run logs beside its trained stages
+SOURCE = {MLFLOW_SOURCE_NAME: "python -m hybrid.predict"}  # the runs table's Source (Tracker writes hybrid.train's)
 
 
 class MissingTrainedStage(UserError, FileNotFoundError):
@@ -220,6 +222,9 @@ def run_predict(config: Config, row: str, config_yaml: str, task_overrides: list
     output = Path(config.predict.output)
     tags = {"stage": "predict", "predicted_row": row, "data": config.data.name, "profile": config.profile_name}
     with tracker.row_run("predict", config.seed, tags, dataclasses.asdict(config), config_yaml) as run:
+        run.set_tags(SOURCE)
+        if tracker.owns_parent:
+            tracker.parent.set_tags(SOURCE)
         stage, num_modes = None, config.model.num_modes
         if PREDICTOR_ROWS[row].stages:
             stage = trained_stage(config, row, train_command(task_overrides), tracker)

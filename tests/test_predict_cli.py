@@ -103,6 +103,9 @@ def test_cv_on_av1_predicts_the_test_obs_folder_into_the_leaderboard_h5(workspac
     run_id = result.stdout.strip().rsplit(" ", 1)[-1]
     run, manifest, local = _predict_run(workspace, run_id)
     assert run.info.status == "FINISHED" and run.data.tags["predicted_row"] == "cv"
+    assert run.data.tags["mlflow.source.name"] == "python -m hybrid.predict"  # the runs table's Source column
+    parent = MlflowClient(_uri(workspace)).get_run(run.data.tags["mlflow.parentRunId"])
+    assert parent.data.tags["mlflow.source.name"] == "python -m hybrid.predict"
     assert (manifest["row"], manifest["count"], sorted(manifest["ids"])) == ("cv", len(ids), ids)
     assert manifest["sha256"] == hashlib.sha256(output.read_bytes()).hexdigest()
     assert (local / "cv.h5").read_bytes() == output.read_bytes()
