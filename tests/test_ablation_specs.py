@@ -12,6 +12,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+from hybrid import ensemble_rows
 from hybrid.config import register_configs, to_config
 from hybrid.predict import PREDICTOR_ROWS
 from hybrid.report import load_specs
@@ -59,6 +60,7 @@ def test_every_claim_compares_two_rows_of_its_spec(spec):
 
 
 def test_predict_rows_are_registered_rows():
+    ensemble_rows.register_rows()  # as hybrid.train does before it reads `stage.rows`: dl_ensemble is one of them
     assert set(PREDICTOR_ROWS.names()) <= set(ROWS.names())
 
 
