@@ -305,6 +305,7 @@ stages:
       - conf/trainer
       - conf/ablation/dl_epochs.yaml
       - conf/row/dl_epochs4.yaml
+      - conf/row/dl_ensemble_epochs4.yaml
     params:
       - profile
       - seeds

@@ -1,6 +1,7 @@
 # Not a table of the paper: the DL stage at four epochs (the default profile trains one), beside the heuristics and the
 # spline through its own key positions, for issue 16's targets (DL-only minFDE ≤ 0.60 × lane-following's, DL keys +
-# spline ≤ 0.55 ×, smooth on-road modes, informative probabilities) and the calibration's effect.
+# spline ≤ 0.55 ×, smooth on-road modes, informative probabilities), the calibration's effect, and the two-seed
+# ensemble (README "Deviations") against its member 0, which is the `dl` row's DL stage at the same seed.
 name: dl_epochs
 title: "The DL stage trained four epochs (Table 1 protocol, the reference rows beside it)"
 experiment: dl_epochs
@@ -13,6 +14,7 @@ rows:
   - {key: dl, label: "DL only (decoder trajectories), 4 epochs"}
   - {key: dl_spline, label: "DL key positions + spline, 4 epochs"}
   - {key: dl_nocalib_spline, label: "DL key positions without calibration + spline, 4 epochs"}
+  - {key: dl_ensemble, label: "DL only, ensemble of two seeds (our variant), 4 epochs"}
 claims:
   - {claim: "DL at 4 epochs (our check): the decoder beats lane-following", better: dl, worse: lane_follow,
      metric: minFDE}
@@ -22,3 +24,5 @@ claims:
      better: dl_spline, worse: dl, metric: minFDE}
   - {claim: "DL at 4 epochs (our check): calibrating the key positions onto the drivable area helps the spline",
      better: dl_spline, worse: dl_nocalib_spline, metric: minFDE}
+  - {claim: "DL at 4 epochs (our check): an ensemble of two seeds beats its member 0 (the decoder alone)",
+     better: dl_ensemble, worse: dl, metric: minFDE}

@@ -12,9 +12,11 @@ from __future__ import annotations
 import dataclasses
 import shutil
 import time
+from pathlib import Path
 
 from lightning.pytorch.loggers import MLFlowLogger
 
+from hybrid.config import Config
 from hybrid.core.files import file_lock
 from hybrid.dl.ensemble import FUSION_RADIUS, DLEnsemble
 from hybrid.dl.predictor import DLPredictor
@@ -32,6 +34,16 @@ def member_seeds(seed: int) -> list[int]:
     return [seed + MEMBER_SEED_STRIDE * i for i in range(ENSEMBLE_SIZE)]
 
 
+def member_checkpoint(cfg: Config, seed: int) -> Path:
+    """Where a member trains: where a `dl` row at `seed` keeps its stage, so either row reuses the other's."""
+    return dl_output_dir(dataclasses.replace(cfg, seed=seed)) / "best.ckpt"
+
+
+def member_artifact_dir(seed: int) -> str:
+    """The folder of a row run's artifacts that holds the member's checkpoint (`hybrid.predict` reads it)."""
+    return f"dl_seed{seed}"
+
+
 def member_predictor(runner: StageRunner, seed: int, run: Run) -> DLPredictor:
     """The DL stage of the job's config at `seed`, trained (or found) where a `dl` row at that seed keeps it
     (`dl_output_dir`), so either row reuses what the other trained. Member 0 is the runner's own stage; the
@@ -39,8 +51,8 @@ def member_predictor(runner: StageRunner, seed: int, run: Run) -> DLPredictor:
     if seed == runner.cfg.seed:
         return runner._dl_predictor(run)
     cfg = dataclasses.replace(runner.cfg, seed=seed)
-    out_dir = dl_output_dir(cfg)
-    checkpoint = out_dir / "best.ckpt"
+    checkpoint = member_checkpoint(runner.cfg, seed)
+    out_dir = checkpoint.parent
     with file_lock(out_dir.with_name(f"{out_dir.name}.lock")):  # trained once, however many commands need it
         if not checkpoint.exists():
             started = time.perf_counter()
@@ -62,7 +74,7 @@ def member_predictor(runner: StageRunner, seed: int, run: Run) -> DLPredictor:
             shutil.copyfile(best, tmp)
             tmp.replace(checkpoint)
             run.log_metrics({f"seed{seed}_dl_train_seconds": time.perf_counter() - started})
-    run.log_artifact(checkpoint, f"dl_seed{seed}")
+    run.log_artifact(checkpoint, member_artifact_dir(seed))
     return DLPredictor.from_checkpoint(checkpoint)
 
 

@@ -33,7 +33,7 @@ from hybrid.data.scene import Scene
 from hybrid.data.sources import load_prediction_scenes
 from hybrid.dl.ensemble import DLEnsemble
 from hybrid.dl.predictor import DLPredictor
-from hybrid.ensemble_rows import member_seeds
+from hybrid.ensemble_rows import member_artifact_dir, member_checkpoint, member_seeds
 from hybrid.eval.baselines import ConstantVelocityPredictor, LaneFollowingPredictor
 from hybrid.eval.submission import check_leaderboard, write_leaderboard_file
 from hybrid.rl.rollout import RLPredictor
@@ -133,8 +133,9 @@ def stage_files(config: Config, row: str) -> dict[str, StageFile]:
         files["dl_stage"] = StageFile("DL", dl_output_dir(config) / "best.ckpt", "dl/best.ckpt")
     if "dl_members" in stages:  # as hybrid.ensemble_rows trains and logs them
         for seed in member_seeds(config.seed)[1:]:
-            local = dl_output_dir(dataclasses.replace(config, seed=seed)) / "best.ckpt"
-            files[f"dl_stage_seed{seed}"] = StageFile(f"DL (seed {seed})", local, f"dl_seed{seed}/best.ckpt")
+            local = member_checkpoint(config, seed)
+            artifact = f"{member_artifact_dir(seed)}/{local.name}"
+            files[f"dl_stage_seed{seed}"] = StageFile(f"DL (seed {seed})", local, artifact)
     if "rl" in stages:
         files["rl_stage"] = StageFile("RL", rl_output_dir(config) / "policy.zip", "rl/policy.zip")
     return files
