@@ -1,7 +1,8 @@
 # Not a table of the paper: the DL stage at four epochs (the default profile trains one), beside the heuristics and the
 # spline through its own key positions, for issue 16's targets (DL-only minFDE ≤ 0.60 × lane-following's, DL keys +
 # spline ≤ 0.55 ×, smooth on-road modes, informative probabilities), the calibration's effect, and the two-seed
-# ensemble (README "Deviations") against its member 0, which is the `dl` row's DL stage at the same seed.
+# ensemble (README "Deviations") against the single DL stage of the same config and seed (its member 0 where one
+# `dvc repro` computes both rows; the committed `dl` row was computed on another machine).
 name: dl_epochs
 title: "The DL stage trained four epochs (Table 1 protocol, the reference rows beside it)"
 experiment: dl_epochs
@@ -24,5 +25,5 @@ claims:
      better: dl_spline, worse: dl, metric: minFDE}
   - {claim: "DL at 4 epochs (our check): calibrating the key positions onto the drivable area helps the spline",
      better: dl_spline, worse: dl_nocalib_spline, metric: minFDE}
-  - {claim: "DL at 4 epochs (our check): an ensemble of two seeds beats its member 0 (the decoder alone)",
+  - {claim: "DL at 4 epochs (our check): an ensemble of two seeds beats the single DL stage",
      better: dl_ensemble, worse: dl, metric: minFDE}
