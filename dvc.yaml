@@ -305,7 +305,6 @@ stages:
       - conf/trainer
       - conf/ablation/dl_epochs.yaml
       - conf/row/dl_epochs4.yaml
-      - conf/row/dl_ensemble_epochs4.yaml
     params:
       - profile
       - seeds
@@ -377,6 +376,7 @@ stages:
       - conf/trainer
       - conf/ablation/hybrid_dl_epochs4.yaml
       - conf/row/hybrid_residual_epochs4.yaml
+      - conf/row/dl_ensemble_epochs4.yaml
     params:
       - profile
       - seeds

@@ -1,8 +1,6 @@
 # Not a table of the paper: the DL stage at four epochs (the default profile trains one), beside the heuristics and the
 # spline through its own key positions, for issue 16's targets (DL-only minFDE ≤ 0.60 × lane-following's, DL keys +
-# spline ≤ 0.55 ×, smooth on-road modes, informative probabilities), the calibration's effect, and the two-seed
-# ensemble (README "Deviations") against the single DL stage of the same config and seed (its member 0 where one
-# `dvc repro` computes both rows; the committed `dl` row was computed on another machine).
+# spline ≤ 0.55 ×, smooth on-road modes, informative probabilities) and the calibration's effect.
 name: dl_epochs
 title: "The DL stage trained four epochs (Table 1 protocol, the reference rows beside it)"
 experiment: dl_epochs
@@ -15,7 +13,6 @@ rows:
   - {key: dl, label: "DL only (decoder trajectories), 4 epochs"}
   - {key: dl_spline, label: "DL key positions + spline, 4 epochs"}
   - {key: dl_nocalib_spline, label: "DL key positions without calibration + spline, 4 epochs"}
-  - {key: dl_ensemble, label: "DL only, ensemble of two seeds (our variant), 4 epochs"}
 claims:
   - {claim: "DL at 4 epochs (our check): the decoder beats lane-following", better: dl, worse: lane_follow,
      metric: minFDE}
@@ -25,5 +22,3 @@ claims:
      better: dl_spline, worse: dl, metric: minFDE}
   - {claim: "DL at 4 epochs (our check): calibrating the key positions onto the drivable area helps the spline",
      better: dl_spline, worse: dl_nocalib_spline, metric: minFDE}
-  - {claim: "DL at 4 epochs (our check): an ensemble of two seeds beats the single DL stage",
-     better: dl_ensemble, worse: dl, metric: minFDE}

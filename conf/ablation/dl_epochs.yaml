@@ -1,7 +1,6 @@
 # @package _global_
 # The DL stage trained four epochs instead of the default profile's one (1500 optimiser steps instead of 375), beside
-# the heuristics it must beat, and as the two-seed ensemble (our variant), × seeds. Not a table of the paper.
-# Run: python -m hybrid.train -m ablation=dl_epochs
+# the heuristics it must beat, × seeds. Not a table of the paper. Run: python -m hybrid.train -m ablation=dl_epochs
 defaults:
   - override /stage: hybrid
 tracking:
@@ -11,5 +10,5 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      row: dl_epochs4,dl_ensemble_epochs4
+      row: dl_epochs4
       seed: 0,1,2

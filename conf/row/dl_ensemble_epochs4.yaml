@@ -1,7 +1,7 @@
 # @package _global_
 # The two-seed DL ensemble (conf/row/dl_ensemble.yaml; README "Deviations") with its members trained four epochs, as
-# conf/row/dl_epochs4.yaml trains the single DL stage: member 0 is that job's DL stage at the same seed (the same
-# output folder, trained once), so the ensemble and the `dl` row it is measured against pair seed by seed.
+# conf/row/hybrid_residual_epochs4.yaml trains the DL stage: member 0 is that job's DL stage at the same seed (the
+# same output folder, trained once), so the ensemble and the `dl` row it is measured against pair seed by seed.
 defaults:
   - override /stage: dl
 stage:
